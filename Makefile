@@ -1,0 +1,56 @@
+# safenav: `make reproduce` runs the main job, `make test` runs the tests.
+# Each target creates or updates the virtual environment in $(VENV) by itself.
+
+PYTHON ?= python3
+VENV ?= .venv
+# The CPU build of torch lies on this kind of machine; a bare `torch` pulls a multi-GB CUDA build.
+TORCH_VERSION ?= 2.13.0
+PYRVO_VERSION ?= 0.4.3
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.safenav-installed
+TEST_STAMP := $(VENV)/.safenav-test-installed
+PYTEST_ARGS ?=
+
+.DEFAULT_GOAL := help
+.PHONY: help venv reproduce demo test test-all lint format bench clean
+
+help: ## List the targets
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-10s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml Makefile
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check "torch==$(TORCH_VERSION)"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+	touch $@
+
+$(TEST_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps "pyrvo==$(PYRVO_VERSION)"
+	touch $@
+
+venv: $(STAMP) ## Create or update the virtual environment (.venv)
+
+reproduce: $(STAMP) ## Run the main job: the paper's Table 1 and figures (stages land issue by issue)
+	$(BIN)/python -m pipelines.reproduce
+
+demo: $(STAMP) ## Draw one episode of the environment to docs/episode.png
+	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
+
+test: $(TEST_STAMP) ## Run the fast test suite (under 10 minutes on 2 cores)
+	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+test-all: $(TEST_STAMP) ## Run every test, the slow ones too
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+lint: $(STAMP) ## Check style with ruff
+	$(BIN)/ruff check safenav pipelines tests benchmarks
+	$(BIN)/ruff format --check safenav pipelines tests benchmarks
+
+format: $(STAMP) ## Format the code with ruff
+	$(BIN)/ruff check --fix safenav pipelines tests benchmarks
+	$(BIN)/ruff format safenav pipelines tests benchmarks
+
+bench: $(STAMP) ## Run the speed benchmarks (figures in results/benchmarks/)
+	$(BIN)/python benchmarks/env_throughput.py
+
+clean: ## Remove the virtual environment and caches
+	rm -rf $(VENV) .pytest_cache .ruff_cache

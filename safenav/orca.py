@@ -1,0 +1,334 @@
+"""Vectorised ORCA (optimal reciprocal collision avoidance) for agents without obstacles.
+
+This is the velocity update of the RVO2 library (van den Berg, Guy, Lin, Manocha,
+"Reciprocal n-body collision avoidance", ISRR 2011; ``Agent::computeNewVelocity``
+with its linear programs 1-3), written over arrays so that thousands of
+independent agents are solved in one call. Each agent ``a`` builds one ORCA
+half-plane per neighbour, then finds the velocity closest to its preferred
+velocity inside all half-planes and the disc of radius ``max_speed``; when the
+half-planes leave no feasible velocity, the one that violates them least (linear
+program 3) is returned.
+
+Conventions are RVO2's:
+
+- neighbours are visited in order of increasing distance (ties keep their given
+  order), which is the order RVO2's k-d tree produces;
+- every given neighbour is used (RVO2 with an unlimited neighbour distance and
+  ``max_neighbors >= k``); to leave a neighbour out, do not pass it;
+- when two agents already overlap, the half-plane resolves the overlap within
+  one ``time_step`` instead of ``time_horizon``;
+- the arithmetic follows RVO2 operation by operation, in the dtype of the
+  inputs: float32 inputs reproduce the single-precision library (``pyrvo``)
+  to rounding, float64 inputs give the same algorithm in double precision.
+
+The simulator calls :func:`orca_velocity_xy`, which skips input validation and
+works on separate x/y component arrays, because it is on the hot path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from safenav.ops import ARRAY_OPS, Ops
+
+__all__ = ["RVO_EPSILON", "orca_lines", "orca_velocity", "orca_velocity_one_neighbor", "orca_velocity_xy"]
+
+#: Tolerance below which two half-plane directions count as parallel (RVO2's value).
+RVO_EPSILON = 1e-5
+
+
+def orca_velocity(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    radii: np.ndarray,
+    pref_velocities: np.ndarray,
+    max_speeds: np.ndarray,
+    neighbor_positions: np.ndarray,
+    neighbor_velocities: np.ndarray,
+    neighbor_radii: np.ndarray,
+    time_horizon: float | np.ndarray,
+    time_step: float | np.ndarray,
+) -> np.ndarray:
+    """New ORCA velocities of ``n`` agents, each with ``k`` neighbours.
+
+    Args:
+        positions: ``(n, 2)`` positions of the agents being solved (m).
+        velocities: ``(n, 2)`` their current velocities (m/s).
+        radii: ``(n,)`` their radii (m), already inflated if a safety margin is wanted.
+        pref_velocities: ``(n, 2)`` preferred velocities (m/s); may exceed ``max_speeds``.
+        max_speeds: ``(n,)`` maximum speeds (m/s), the radius of the velocity disc.
+        neighbor_positions: ``(n, k, 2)`` positions of each agent's neighbours.
+        neighbor_velocities: ``(n, k, 2)`` their velocities.
+        neighbor_radii: ``(n, k)`` their radii.
+        time_horizon: scalar or ``(n,)``, seconds of lookahead for the velocity obstacle.
+        time_step: scalar or ``(n,)``, the simulation step (s), used only when two
+            agents already overlap.
+
+    Returns:
+        ``(n, 2)`` new velocities, in the result dtype of the inputs.
+
+    Raises:
+        ValueError: on inconsistent shapes, non-finite values, or a non-positive
+            radius sum, time horizon, time step or a negative max speed.
+    """
+    pos = np.asarray(positions)
+    dtype = np.result_type(
+        pos, velocities, radii, pref_velocities, max_speeds,
+        neighbor_positions, neighbor_velocities, neighbor_radii, np.float32,
+    )  # fmt: skip
+    pos = pos.astype(dtype, copy=False)
+    if pos.ndim != 2 or pos.shape[1] != 2:
+        raise ValueError(f"positions must have shape (n, 2), got {pos.shape}")
+    n = pos.shape[0]
+    vel = _as(velocities, dtype, (n, 2), "velocities")
+    rad = _as(radii, dtype, (n,), "radii")
+    pref = _as(pref_velocities, dtype, (n, 2), "pref_velocities")
+    vmax = _as(max_speeds, dtype, (n,), "max_speeds")
+    npos = np.asarray(neighbor_positions, dtype=dtype)
+    if npos.ndim != 3 or npos.shape[0] != n or npos.shape[2] != 2:
+        raise ValueError(f"neighbor_positions must have shape ({n}, k, 2), got {npos.shape}")
+    k = npos.shape[1]
+    nvel = _as(neighbor_velocities, dtype, (n, k, 2), "neighbor_velocities")
+    nrad = _as(neighbor_radii, dtype, (n, k), "neighbor_radii")
+    horizon = np.broadcast_to(np.asarray(time_horizon, dtype=dtype), (n,))
+    step = np.broadcast_to(np.asarray(time_step, dtype=dtype), (n,))
+    for name, value in (("radii", rad), ("neighbor_radii", nrad)):
+        if np.any(value < 0):
+            raise ValueError(f"{name} must be >= 0, got min {value.min()}")
+    if np.any(vmax < 0):
+        raise ValueError(f"max_speeds must be >= 0, got min {vmax.min()}")
+    for name, value in (("time_horizon", horizon), ("time_step", step)):
+        if np.any(~(value > 0)):
+            raise ValueError(f"{name} must be > 0 (seconds), got {value.min()}")
+    if k and np.any(~(rad[:, None] + nrad > 0)):
+        raise ValueError("radii + neighbor_radii must be > 0 for every pair")
+    for name, value in (
+        ("positions", pos), ("velocities", vel), ("pref_velocities", pref),
+        ("max_speeds", vmax), ("neighbor_positions", npos),
+        ("neighbor_velocities", nvel), ("radii", rad), ("neighbor_radii", nrad),
+    ):  # fmt: skip
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name} contains non-finite values")
+    if k:
+        # RVO2 visits neighbours nearest first; the order changes the linear program.
+        dist_sq = (pos[:, None, 0] - npos[..., 0]) ** 2 + (pos[:, None, 1] - npos[..., 1]) ** 2
+        order = np.argsort(dist_sq, axis=1, kind="stable")
+        npos = np.take_along_axis(npos, order[..., None], axis=1)
+        nvel = np.take_along_axis(nvel, order[..., None], axis=1)
+        nrad = np.take_along_axis(nrad, order, axis=1)
+    vx, vy = orca_velocity_xy(
+        pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], rad, pref[:, 0], pref[:, 1], vmax,
+        npos[..., 0], npos[..., 1], nvel[..., 0], nvel[..., 1], nrad,
+        horizon, step,
+    )  # fmt: skip
+    return np.stack([vx, vy], axis=-1)
+
+
+def _as(value, dtype, shape, name) -> np.ndarray:
+    arr = np.asarray(value, dtype=dtype)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    return arr
+
+
+def orca_lines(px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, inv_horizon, inv_step, ops: Ops = ARRAY_OPS):
+    """ORCA half-planes of each agent against each neighbour (RVO2's agent ORCA lines).
+
+    Agent arguments broadcast against neighbour arguments (``(n, 1)`` against
+    ``(n, k)``, or ``(n,)`` against ``(n,)`` for a single neighbour, or Python floats
+    with ``ops=SCALAR_OPS``). Returns
+    ``(point_x, point_y, dir_x, dir_y)``: a point on each line and its unit
+    direction; permitted velocities lie to the left of the direction.
+    """
+    rel_px = npx - px
+    rel_py = npy - py
+    rel_vx = vx - nvx
+    rel_vy = vy - nvy
+    dist_sq = rel_px * rel_px + rel_py * rel_py
+    comb_r = radius + nradius
+    comb_r_sq = comb_r * comb_r
+    colliding = dist_sq <= comb_r_sq
+    # w runs from the centre of the cut-off circle to the relative velocity; when the
+    # agents already overlap, the cut-off circle of one time step is used instead.
+    inv_t = ops.where(colliding, inv_step, inv_horizon)
+    wx = rel_vx - inv_t * rel_px
+    wy = rel_vy - inv_t * rel_py
+    w_len_sq = wx * wx + wy * wy
+    dot = wx * rel_px + wy * rel_py
+    circle = colliding | ((dot < 0) & (dot * dot > comb_r_sq * w_len_sq))
+    w_len = ops.sqrt(w_len_sq)
+    inv_w = ops.inv(w_len)
+    unit_wx = wx * inv_w
+    unit_wy = wy * inv_w
+    cut_scale = comb_r * inv_t - w_len
+    # Otherwise the relative velocity is projected on the nearer leg of the cone.
+    leg = ops.sqrt(dist_sq - comb_r_sq)
+    inv_d = ops.inv(dist_sq)
+    left = rel_px * wy - rel_py * wx > 0
+    leg_dx = ops.where(left, rel_px * leg - rel_py * comb_r, -(rel_px * leg + rel_py * comb_r)) * inv_d
+    leg_dy = ops.where(left, rel_px * comb_r + rel_py * leg, -(-rel_px * comb_r + rel_py * leg)) * inv_d
+    proj = rel_vx * leg_dx + rel_vy * leg_dy
+    dx = ops.where(circle, unit_wy, leg_dx)
+    dy = ops.where(circle, -unit_wx, leg_dy)
+    ux = ops.where(circle, cut_scale * unit_wx, proj * leg_dx - rel_vx)
+    uy = ops.where(circle, cut_scale * unit_wy, proj * leg_dy - rel_vy)
+    return vx + 0.5 * ux, vy + 0.5 * uy, dx, dy
+
+
+def orca_velocity_xy(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
+                     npx, npy, nvx, nvy, nradius, time_horizon, time_step):  # fmt: skip
+    """Component form of :func:`orca_velocity`, without validation or neighbour sorting.
+
+    Agent arrays have shape ``(n,)``, neighbour arrays ``(n, k)`` already in
+    RVO2's visiting order; ``time_horizon`` and ``time_step`` are scalars or
+    ``(n,)`` in the same dtype. Returns the new velocity as ``(vx, vy)``.
+    """
+    one = np.asarray(1, dtype=np.result_type(px))
+    inv_horizon = one / np.asarray(time_horizon, dtype=one.dtype)
+    inv_step = one / np.asarray(time_step, dtype=one.dtype)
+    k = npx.shape[1]
+    col = (slice(None), None)
+    with np.errstate(all="ignore"):
+        lines = orca_lines(
+            px[col], py[col], vx[col], vy[col], radius[col], npx, npy, nvx, nvy, nradius,
+            inv_horizon if inv_horizon.ndim == 0 else inv_horizon[col],
+            inv_step if inv_step.ndim == 0 else inv_step[col],
+        )  # fmt: skip
+        valid = np.ones(npx.shape, dtype=bool)
+        fail_at, rx, ry = _linear_program2(lines, valid, max_speed, pref_x, pref_y, False)
+        if np.any(fail_at < k):
+            rx, ry = _linear_program3(lines, fail_at, max_speed, rx, ry)
+    return rx, ry
+
+
+def orca_velocity_one_neighbor(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
+                               npx, npy, nvx, nvy, nradius, time_horizon, time_step,
+                               ops: Ops = ARRAY_OPS):  # fmt: skip
+    """:func:`orca_velocity_xy` for exactly one neighbour per agent: arrays ``(n,)``, or floats with ``SCALAR_OPS``.
+
+    With a single half-plane RVO2's linear programs reduce to a closed form: the
+    preferred velocity clipped to the speed disc if it satisfies the half-plane;
+    else its projection on the line, clamped to the chord inside the disc; and if
+    the line misses the disc, the fastest velocity along the line's normal
+    (linear program 3). The simulator uses this on its hot path.
+    """
+    with ops.errstate():
+        lx, ly, dx, dy = orca_lines(
+            px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, 1 / time_horizon, 1 / time_step, ops
+        )
+        pref_sq = pref_x * pref_x + pref_y * pref_y
+        inv_pref = ops.inv(ops.sqrt(pref_sq))
+        outside = pref_sq > max_speed * max_speed
+        rx = ops.where(outside, pref_x * inv_pref * max_speed, pref_x)
+        ry = ops.where(outside, pref_y * inv_pref * max_speed, pref_y)
+        violated = dx * (ly - ry) - dy * (lx - rx) > 0
+        dot = lx * dx + ly * dy
+        disc = dot * dot + max_speed * max_speed - (lx * lx + ly * ly)
+        sqrt_disc = ops.sqrt(disc)
+        t = dx * (pref_x - lx) + dy * (pref_y - ly)
+        t = ops.minimum(ops.maximum(t, -dot - sqrt_disc), -dot + sqrt_disc)
+        on_line = violated & (disc >= 0)
+        missed = violated & (disc < 0)
+        rx = ops.where(on_line, lx + t * dx, ops.where(missed, -dy * max_speed, rx))
+        ry = ops.where(on_line, ly + t * dy, ops.where(missed, dx * max_speed, ry))
+    return rx, ry
+
+
+def _linear_program1(lines, valid, line_no, radius, opt_x, opt_y, direction_opt):
+    """Optimum on line ``line_no`` subject to the lines before it and the speed disc.
+
+    Returns ``(ok, x, y)`` for every row; rows with ``ok`` false are infeasible.
+    """
+    lx, ly, dx, dy = lines
+    px, py, ddx, ddy = lx[:, line_no], ly[:, line_no], dx[:, line_no], dy[:, line_no]
+    dot = px * ddx + py * ddy
+    disc = dot * dot + radius * radius - (px * px + py * py)
+    ok = disc >= 0
+    sqrt_disc = np.sqrt(disc)
+    t_left = -dot - sqrt_disc
+    t_right = -dot + sqrt_disc
+    for i in range(line_no):
+        use = valid[:, i]
+        denom = ddx * dy[:, i] - ddy * dx[:, i]
+        numer = dx[:, i] * (py - ly[:, i]) - dy[:, i] * (px - lx[:, i])
+        parallel = np.abs(denom) <= RVO_EPSILON
+        ok &= ~(use & parallel & (numer < 0))
+        bound = use & ~parallel
+        t = numer / denom
+        t_right = np.where(bound & (denom >= 0), np.minimum(t_right, t), t_right)
+        t_left = np.where(bound & (denom < 0), np.maximum(t_left, t), t_left)
+        ok &= ~(t_left > t_right)
+    if direction_opt:
+        t = np.where(opt_x * ddx + opt_y * ddy > 0, t_right, t_left)
+    else:
+        t = ddx * (opt_x - px) + ddy * (opt_y - py)
+        t = np.where(t < t_left, t_left, np.where(t > t_right, t_right, t))
+    return ok, px + t * ddx, py + t * ddy
+
+
+def _linear_program2(lines, valid, radius, opt_x, opt_y, direction_opt):
+    """Velocity closest to ``opt`` (or furthest along it) inside every valid line.
+
+    Returns ``(fail_at, x, y)``: ``fail_at`` is the index of the first line that
+    made the program infeasible, or the number of lines where it succeeded; the
+    result is then the optimum before that line, as in RVO2.
+    """
+    lx, ly, dx, dy = lines
+    n, k = lx.shape
+    if direction_opt:
+        rx, ry = opt_x * radius, opt_y * radius
+    else:
+        outside = opt_x * opt_x + opt_y * opt_y > radius * radius
+        inv = 1 / np.sqrt(opt_x * opt_x + opt_y * opt_y)
+        rx = np.where(outside, opt_x * inv * radius, opt_x)
+        ry = np.where(outside, opt_y * inv * radius, opt_y)
+    fail_at = np.full(n, k)
+    running = np.ones(n, dtype=bool)
+    for i in range(k):
+        violated = running & valid[:, i] & ((dx[:, i] * (ly[:, i] - ry) - dy[:, i] * (lx[:, i] - rx)) > 0)
+        if not violated.any():
+            continue
+        ok, nx, ny = _linear_program1(lines, valid, i, radius, opt_x, opt_y, direction_opt)
+        take = violated & ok
+        rx = np.where(take, nx, rx)
+        ry = np.where(take, ny, ry)
+        failed = violated & ~ok
+        fail_at = np.where(failed, i, fail_at)
+        running &= ~failed
+    return fail_at, rx, ry
+
+
+def _linear_program3(lines, begin_line, radius, rx, ry):
+    """Least-violating velocity when the half-planes and the speed disc do not intersect."""
+    lx, ly, dx, dy = lines
+    n, k = lx.shape
+    distance = np.zeros_like(rx)
+    for i in range(k):
+        act = (i >= begin_line) & ((dx[:, i] * (ly[:, i] - ry) - dy[:, i] * (lx[:, i] - rx)) > distance)
+        if not act.any():
+            continue
+        # Project lines 0..i-1 onto line i: each becomes the bisector of the two lines.
+        proj = [np.empty((n, i), dtype=rx.dtype) for _ in range(4)]
+        proj_valid = np.ones((n, i), dtype=bool)
+        for j in range(i):
+            det = dx[:, i] * dy[:, j] - dy[:, i] * dx[:, j]
+            parallel = np.abs(det) <= RVO_EPSILON
+            proj_valid[:, j] = ~(parallel & (dx[:, i] * dx[:, j] + dy[:, i] * dy[:, j] > 0))
+            s = (dx[:, j] * (ly[:, i] - ly[:, j]) - dy[:, j] * (lx[:, i] - lx[:, j])) / det
+            proj[0][:, j] = np.where(parallel, 0.5 * (lx[:, i] + lx[:, j]), lx[:, i] + s * dx[:, i])
+            proj[1][:, j] = np.where(parallel, 0.5 * (ly[:, i] + ly[:, j]), ly[:, i] + s * dy[:, i])
+            bx = dx[:, j] - dx[:, i]
+            by = dy[:, j] - dy[:, i]
+            inv = 1 / np.sqrt(bx * bx + by * by)
+            proj[2][:, j] = bx * inv
+            proj[3][:, j] = by * inv
+        fail_at, nx, ny = _linear_program2(
+            tuple(proj), proj_valid, radius, -dy[:, i], dx[:, i], True
+        )
+        # A failure here is floating-point noise (the result is feasible by construction):
+        # RVO2 keeps the previous result then, and so do we.
+        take = act & (fail_at >= i)
+        rx = np.where(take, nx, rx)
+        ry = np.where(take, ny, ry)
+        distance = np.where(act, dx[:, i] * (ly[:, i] - ry) - dy[:, i] * (lx[:, i] - rx), distance)
+    return rx, ry
