@@ -157,13 +157,11 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
     ) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        valid_modes = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP]
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            mode = None
-        if mode not in valid_modes:
-            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid: {[m.value for m in valid_modes]}")
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        modes.update({m.value: m for m in modes.values()})
+        mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
+        if mode not in modes.values():
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid: {sorted(modes)}")
         if render_mode is not None and render_mode != "rgb_array":
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
         self.config = EnvConfig.from_kwargs(**config)
@@ -194,7 +192,8 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or not self._started:
                 self._rngs[i] = seeding.np_random(s)[0]
-            self.sim.set_episode(i, sample_episode(self._rngs[i], self.config), per_env[i])
+        episodes = [{**sample_episode(self._rngs[i], self.config), **per_env[i]} for i in range(self.num_envs)]
+        self.sim.set_episodes(list(range(self.num_envs)), episodes)
         self._needs_reset[:] = False
         self._started = True
         zeros = np.zeros(self.num_envs, dtype=bool)
@@ -224,8 +223,7 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
         restart = self._needs_reset
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP and restart.any():
             # These rows had finished; this call restarts them and ignores their actions.
-            for i in np.flatnonzero(restart):
-                self.sim.set_episode(i, sample_episode(self._rngs[i], self.config))
+            self._restart(np.flatnonzero(restart))
             collision = collision & ~restart
             goal = goal & ~restart
             truncated = truncated & ~restart
@@ -238,13 +236,16 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
                 info["final_obs"] = self.sim.observe()
                 info["final_info"] = dict(info)
                 info["_final_obs"] = done.copy()
-                for i in np.flatnonzero(done):
-                    self.sim.set_episode(i, sample_episode(self._rngs[i], self.config))
+                self._restart(np.flatnonzero(done))
             obs = self.sim.observe()
         else:
             obs = self.sim.observe()
             self._needs_reset = done
         return obs, rewards, terminated, truncated, info
+
+    def _restart(self, rows: np.ndarray) -> None:
+        rows = rows.tolist()
+        self.sim.set_episodes(rows, [sample_episode(self._rngs[i], self.config) for i in rows])
 
     def _info(self, collision, goal, timeout) -> dict[str, Any]:
         info = {

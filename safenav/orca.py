@@ -71,12 +71,17 @@ def orca_velocity(
         ValueError: on inconsistent shapes, non-finite values, or a non-positive
             radius sum, time horizon, time step or a negative max speed.
     """
-    pos = np.asarray(positions)
-    dtype = np.result_type(
-        pos, velocities, radii, pref_velocities, max_speeds,
-        neighbor_positions, neighbor_velocities, neighbor_radii, np.float32,
-    )  # fmt: skip
-    pos = pos.astype(dtype, copy=False)
+    inputs = [np.asarray(a) for a in (positions, velocities, radii, pref_velocities, max_speeds,
+                                      neighbor_positions, neighbor_velocities, neighbor_radii)]  # fmt: skip
+    for a, name in zip(inputs, ("positions", "velocities", "radii", "pref_velocities", "max_speeds",
+                                "neighbor_positions", "neighbor_velocities", "neighbor_radii"), strict=True):  # fmt: skip
+        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+            raise ValueError(f"{name} must be numeric, got dtype {a.dtype}")
+    # Integer input computes in float64; float32 input stays float32 (RVO2's precision).
+    dtype = np.result_type(*(a.dtype for a in inputs), np.float32)
+    if not np.issubdtype(dtype, np.floating):
+        dtype = np.float64
+    pos = inputs[0].astype(dtype, copy=False)
     if pos.ndim != 2 or pos.shape[1] != 2:
         raise ValueError(f"positions must have shape (n, 2), got {pos.shape}")
     n = pos.shape[0]

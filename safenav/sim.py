@@ -52,6 +52,8 @@ OBS_FIELDS: dict[str, slice] = {
     "goal_position": slice(5, 7),  # m, the robot's goal relative to the robot
 }
 OBS_DIM = 7
+# Columns of the robot-frame x components of the three rotated vectors (y follows each).
+_OBS_X = (0, 2, 5)
 
 
 def _positive(name: str, value: float) -> None:
@@ -137,25 +139,33 @@ SCALAR_OPTION_KEYS = ("robot_heading", "robot_radius", "pedestrian_radius", "ped
 RESET_OPTION_KEYS = VECTOR_OPTION_KEYS + SCALAR_OPTION_KEYS
 
 
+def _lerp(bounds: tuple[float, float], u: float) -> float:
+    return bounds[0] + (bounds[1] - bounds[0]) * u
+
+
 def sample_episode(rng: np.random.Generator, config: EnvConfig) -> dict[str, Any]:
-    """Draw one episode (see :class:`EnvConfig` for the distributions)."""
-    goal_dist = rng.uniform(*config.goal_distance)
-    direction = rng.uniform(-math.pi, math.pi)
-    fraction = rng.uniform(*config.crossing_fraction)
-    angle = rng.uniform(*config.crossing_angle) * (1.0 if rng.random() < 0.5 else -1.0)
-    jitter = rng.uniform(*config.timing_jitter)
+    """Draw one episode (see :class:`EnvConfig` for the distributions); positions are ``(x, y)`` tuples."""
+    u = rng.random(6).tolist()  # one call: resets are on the vector env's hot path
+    goal_dist = _lerp(config.goal_distance, u[0])
+    direction = _lerp((-math.pi, math.pi), u[1])
+    fraction = _lerp(config.crossing_fraction, u[2])
+    angle = _lerp(config.crossing_angle, u[3]) * (1.0 if u[4] < 0.5 else -1.0)
+    jitter = _lerp(config.timing_jitter, u[5])
     ux, uy = math.cos(direction), math.sin(direction)
-    cross = np.array([fraction * goal_dist * ux, fraction * goal_dist * uy])
-    ped_dist = fraction * goal_dist * config.pedestrian_speed / config.robot_speed * jitter
-    ped_dir = np.array([math.cos(direction + angle), math.sin(direction + angle)])
-    static = config.pedestrian == "static"
+    cross = (fraction * goal_dist * ux, fraction * goal_dist * uy)
+    if config.pedestrian == "static":
+        ped_start = ped_goal = cross
+    else:
+        ped_dist = fraction * goal_dist * config.pedestrian_speed / config.robot_speed * jitter
+        px, py = ped_dist * math.cos(direction + angle), ped_dist * math.sin(direction + angle)
+        ped_start, ped_goal = (cross[0] - px, cross[1] - py), (cross[0] + px, cross[1] + py)
     return {
-        "robot_position": np.zeros(2),
-        "robot_goal": np.array([goal_dist * ux, goal_dist * uy]),
+        "robot_position": (0.0, 0.0),
+        "robot_goal": (goal_dist * ux, goal_dist * uy),
         "robot_heading": direction,
-        "pedestrian_position": cross if static else cross - ped_dist * ped_dir,
-        "pedestrian_goal": cross if static else cross + ped_dist * ped_dir,
-        "pedestrian_velocity": np.zeros(2),
+        "pedestrian_position": ped_start,
+        "pedestrian_goal": ped_goal,
+        "pedestrian_velocity": (0.0, 0.0),
         "robot_radius": config.robot_radius,
         "pedestrian_radius": config.pedestrian_radius,
         "pedestrian_speed": config.pedestrian_speed,
@@ -228,6 +238,14 @@ class BatchState:
         return cls(**kw)
 
 
+# The order of the values _episode_row returns.
+_ROW_FIELDS = (
+    "robot_x", "robot_y", "goal_x", "goal_y", "heading_cos", "heading_sin",
+    "ped_x", "ped_y", "ped_vx", "ped_vy", "ped_goal_x", "ped_goal_y",
+    "robot_radius", "robot_speed", "ped_radius", "ped_speed", "max_steps",
+)  # fmt: skip
+
+
 class Simulator:
     """Episodes of one robot and one pedestrian, stepped together.
 
@@ -254,38 +272,38 @@ class Simulator:
 
     def set_episode(self, index: int, episode: dict[str, Any], options: dict[str, Any] | None = None) -> None:
         """Start row ``index`` (ignored for a scalar simulator) on ``episode``, overridden by validated ``options``."""
-        episode = {**episode, **(options or {})}
+        self.set_episodes([index], [{**episode, **options} if options else episode])
+
+    def set_episodes(self, indices: list[int], episodes: list[dict[str, Any]]) -> None:
+        """Start rows ``indices`` on ``episodes`` (dicts from :func:`sample_episode`, possibly overridden)."""
+        rows = [self._episode_row(ep) for ep in episodes]
+        s = self.state
+        if not self.batched:
+            for name, value in zip(_ROW_FIELDS, rows[0], strict=True):
+                setattr(s, name, value)
+            s.steps = 0
+            return
+        columns = np.array(rows, dtype=np.float64).T  # (fields, len(indices))
+        idx = np.asarray(indices, dtype=np.int64)
+        for name, column in zip(_ROW_FIELDS, columns, strict=True):
+            getattr(s, name)[idx] = column
+        s.steps[idx] = 0
+
+    def _episode_row(self, episode: dict[str, Any]) -> tuple:
         cfg = self.config
-        to_goal = np.asarray(episode["robot_goal"], dtype=float) - np.asarray(episode["robot_position"], dtype=float)
-        dist = math.hypot(float(to_goal[0]), float(to_goal[1]))
+        (rx, ry), (gx, gy) = episode["robot_position"], episode["robot_goal"]
+        dist = math.hypot(gx - rx, gy - ry)
         if episode.get("_heading_to_goal") and dist > 0:
-            heading = math.atan2(to_goal[1], to_goal[0])
+            heading = math.atan2(gy - ry, gx - rx)
         else:
             heading = float(episode["robot_heading"])
-        rx, ry = episode["robot_position"]
-        gx, gy = episode["robot_goal"]
-        px, py = episode["pedestrian_position"]
-        vx, vy = episode["pedestrian_velocity"]
+        (px, py), (vx, vy) = episode["pedestrian_position"], episode["pedestrian_velocity"]
         pgx, pgy = episode["pedestrian_goal"]
-        values = {
-            "robot_x": rx, "robot_y": ry, "goal_x": gx, "goal_y": gy,
-            "heading_cos": math.cos(heading), "heading_sin": math.sin(heading),
-            "ped_x": px, "ped_y": py, "ped_vx": vx, "ped_vy": vy, "ped_goal_x": pgx, "ped_goal_y": pgy,
-            "robot_radius": episode["robot_radius"], "robot_speed": cfg.robot_speed,
-            "ped_radius": episode["pedestrian_radius"], "ped_speed": episode["pedestrian_speed"],
-        }  # fmt: skip
-        s = self.state
         max_steps = max(1, math.ceil(cfg.time_limit_factor * dist / cfg.robot_speed / cfg.dt - 1e-9))
-        if self.batched:
-            for name, value in values.items():
-                getattr(s, name)[index] = value
-            s.steps[index] = 0
-            s.max_steps[index] = max_steps
-        else:
-            for name, value in values.items():
-                setattr(s, name, float(value))
-            s.steps = 0
-            s.max_steps = max_steps
+        return tuple(float(v) for v in (
+            rx, ry, gx, gy, math.cos(heading), math.sin(heading), px, py, vx, vy, pgx, pgy,
+            episode["robot_radius"], cfg.robot_speed, episode["pedestrian_radius"], episode["pedestrian_speed"],
+        )) + (max_steps,)  # fmt: skip
 
     def step(self, actions) -> tuple[Any, Any, Any]:
         """Advance every row by one step; return ``(collision, goal_reached, truncated)``.
@@ -306,9 +324,9 @@ class Simulator:
             c, sn = self._turn_cos[actions], self._turn_sin[actions]
             hc = s.heading_cos * c - s.heading_sin * sn
             hs = s.heading_sin * c + s.heading_cos * sn
-            norm = ops.sqrt(hc * hc + hs * hs)  # keeps the heading a unit vector despite rounding
-            s.heading_cos = hc / norm
-            s.heading_sin = hs / norm
+            # Rotating a unit vector by a unit rotation keeps its length to rounding (1e-13 after 1000 steps).
+            s.heading_cos = hc
+            s.heading_sin = hs
             stride = s.robot_speed * dt
             s.robot_x = s.robot_x + stride * s.heading_cos
             s.robot_y = s.robot_y + stride * s.heading_sin
@@ -344,25 +362,17 @@ class Simulator:
         """
         s = self.state
         c, sn = s.heading_cos, s.heading_sin
-        rx = s.ped_x - s.robot_x
-        ry = s.ped_y - s.robot_y
-        gx = s.goal_x - s.robot_x
-        gy = s.goal_y - s.robot_y
-        # Rotation by -heading: world vectors into the robot frame.
-        columns = (
-            c * rx + sn * ry,
-            c * ry - sn * rx,
-            c * s.ped_vx + sn * s.ped_vy,
-            c * s.ped_vy - sn * s.ped_vx,
-            s.ped_radius,
-            c * gx + sn * gy,
-            c * gy - sn * gx,
-        )
+        # World vectors (pedestrian offset, pedestrian velocity, goal offset), rotated by -heading.
+        xs = (s.ped_x - s.robot_x, s.ped_vx, s.goal_x - s.robot_x)
+        ys = (s.ped_y - s.robot_y, s.ped_vy, s.goal_y - s.robot_y)
         if not self.batched:
-            return np.array(columns, dtype=np.float32)
+            (ax, ay), (bx, by), (gx, gy) = ((c * x + sn * y, c * y - sn * x) for x, y in zip(xs, ys, strict=True))
+            return np.array((ax, ay, bx, by, s.ped_radius, gx, gy), dtype=np.float32)
         obs = np.empty((self.n_envs, OBS_DIM), dtype=np.float32)
-        for j, column in enumerate(columns):
-            obs[:, j] = column
+        for column, x, y in zip(_OBS_X, xs, ys, strict=True):
+            obs[:, column] = c * x + sn * y
+            obs[:, column + 1] = c * y - sn * x
+        obs[:, 4] = s.ped_radius
         return obs
 
     def true_state(self, index: int | None = None) -> dict[str, Any]:

@@ -1,0 +1,142 @@
+"""Our ORCA against the compiled RVO2 library (pyrvo), the reference implementation."""
+
+import numpy as np
+import pytest
+
+from safenav.ops import SCALAR_OPS
+from safenav.orca import orca_lines, orca_velocity, orca_velocity_one_neighbor
+
+pyrvo = pytest.importorskip("pyrvo", reason="the RVO2 oracle; `make test` installs it")
+
+F32 = np.float32
+NEIGHBOR_DIST = 1e6  # "unlimited": every neighbour counts
+
+
+def rvo2_velocity(pos, vel, radius, pref, max_speed, npos, nvel, nrad, time_horizon, time_step):
+    """One RVO2 doStep with agent 0 solved against its neighbours; returns its new velocity."""
+    sim = pyrvo.RVOSimulator()
+    sim.set_time_step(float(time_step))
+    k = len(npos)
+    sim.add_agent(tuple(map(float, pos)), NEIGHBOR_DIST, k + 1, float(time_horizon), float(time_horizon),
+                  float(radius), float(max_speed), tuple(map(float, vel)))  # fmt: skip
+    for p, v, r in zip(npos, nvel, nrad, strict=True):
+        sim.add_agent(tuple(map(float, p)), NEIGHBOR_DIST, k + 1, float(time_horizon), float(time_horizon),
+                      float(r), 1.0, tuple(map(float, v)))  # fmt: skip
+    sim.set_agent_pref_velocity(0, tuple(map(float, pref)))
+    sim.do_step()
+    v = sim.get_agent_velocity(0)
+    return np.array(v.to_tuple() if hasattr(v, "to_tuple") else v, dtype=np.float64)
+
+
+def random_cases(rng, n, k):
+    """Random configurations with overlaps, agents at rest and preferred speeds above the max."""
+    pos = rng.uniform(-3, 3, (n, 2))
+    vel = rng.uniform(-1.5, 1.5, (n, 2))
+    vel[rng.random(n) < 0.15] = 0.0  # at rest
+    radius = rng.uniform(0.2, 0.8, n)
+    max_speed = rng.uniform(0.5, 2.0, n)
+    pref = rng.uniform(-2.5, 2.5, (n, 2))  # often faster than max_speed
+    offset = rng.uniform(-3, 3, (n, k, 2))
+    overlap = rng.random((n, k)) < 0.15
+    offset[overlap] *= 0.1  # already overlapping
+    npos = pos[:, None, :] + offset
+    nvel = rng.uniform(-1.5, 1.5, (n, k, 2))
+    nvel[rng.random((n, k)) < 0.15] = 0.0
+    nrad = rng.uniform(0.2, 0.8, (n, k))
+    return [a.astype(F32) for a in (pos, vel, radius, pref, max_speed, npos, nvel, nrad)]
+
+
+def reference(cases, time_horizon, time_step):
+    return np.array([rvo2_velocity(*(a[i] for a in cases), time_horizon, time_step) for i in range(len(cases[0]))])
+
+
+@pytest.mark.parametrize("time_horizon", [1.0, 5.0])
+def test_one_neighbor_matches_rvo2(rng, time_horizon):
+    n = 3000
+    cases = random_cases(rng, n, 1)
+    pos, vel, radius, pref, max_speed, npos, nvel, nrad = cases
+    ours = orca_velocity(*cases, F32(time_horizon), F32(0.1))
+    np.testing.assert_allclose(ours, reference(cases, time_horizon, 0.1), atol=1e-6, rtol=0)
+
+    # The cases must exercise every branch of the algorithm, or the comparison proves little.
+    with np.errstate(all="ignore"):
+        lx, ly, dx, dy = orca_lines(
+            pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], radius, npos[:, 0, 0], npos[:, 0, 1],
+            nvel[:, 0, 0], nvel[:, 0, 1], nrad[:, 0], F32(1 / time_horizon), F32(10.0),
+        )  # fmt: skip
+    dist_sq = ((npos[:, 0] - pos) ** 2).sum(-1)
+    overlapping = dist_sq <= (radius + nrad[:, 0]) ** 2
+    dot = lx * dx + ly * dy
+    misses_disc = dot**2 + max_speed**2 - (lx**2 + ly**2) < 0
+    too_fast = (pref**2).sum(-1) > max_speed**2
+    at_rest = (vel == 0).all(-1)
+    for name, mask in [("overlap", overlapping), ("infeasible (LP3)", misses_disc),
+                       ("pref above max", too_fast), ("at rest", at_rest)]:  # fmt: skip
+        assert mask.sum() >= 20, f"too few {name} cases: {mask.sum()}"
+
+
+@pytest.mark.parametrize("k", [2, 3])
+@pytest.mark.parametrize("time_horizon", [1.0, 5.0])
+def test_several_neighbors_match_rvo2(rng, k, time_horizon):
+    cases = random_cases(rng, 1000, k)
+    ours = orca_velocity(*cases, F32(time_horizon), F32(0.25))
+    np.testing.assert_allclose(ours, reference(cases, time_horizon, 0.25), atol=1e-6, rtol=0)
+
+
+def test_float64_agrees_with_float32_reference(rng):
+    cases = random_cases(rng, 500, 1)
+    ours = orca_velocity(*(a.astype(np.float64) for a in cases), 5.0, 0.1)
+    ref = reference(cases, 5.0, 0.1)
+    # Double precision differs from RVO2's single precision only by its rounding.
+    assert np.quantile(np.abs(ours - ref).max(-1), 0.99) < 1e-5
+
+
+def test_fast_path_and_scalar_path_equal_general(rng):
+    cases = [a.astype(np.float64) for a in random_cases(rng, 2000, 1)]
+    pos, vel, radius, pref, max_speed, npos, nvel, nrad = cases
+    general = orca_velocity(*cases, 5.0, 0.1)
+    args = (pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], radius, pref[:, 0], pref[:, 1], max_speed,
+            npos[:, 0, 0], npos[:, 0, 1], nvel[:, 0, 0], nvel[:, 0, 1], nrad[:, 0], 5.0, 0.1)  # fmt: skip
+    fast = np.stack(orca_velocity_one_neighbor(*args), axis=-1)
+    np.testing.assert_array_equal(fast, general)
+    for i in range(0, 2000, 7):
+        scalar = orca_velocity_one_neighbor(*(float(a[i]) if np.ndim(a) else a for a in args), ops=SCALAR_OPS)
+        assert scalar == tuple(fast[i]), i
+
+
+def test_unconstrained_agent_keeps_preferred_velocity():
+    # A neighbour far behind does not constrain: the preferred velocity comes back.
+    v = orca_velocity([[0, 0]], [[1, 0]], [0.5], [[1, 0]], [1.0], [[[-20, 0]]], [[[0, 0]]], [[0.5]], 5.0, 0.1)
+    np.testing.assert_allclose(v, [[1, 0]])
+
+
+def test_preferred_velocity_is_clipped_to_max_speed():
+    v = orca_velocity([[0, 0]], [[0, 0]], [0.5], [[3, 4]], [1.0], np.zeros((1, 0, 2)), np.zeros((1, 0, 2)),
+                      np.zeros((1, 0)), 5.0, 0.1)  # fmt: skip
+    np.testing.assert_allclose(v, [[0.6, 0.8]])
+
+
+def test_head_on_agents_deviate():
+    v = orca_velocity([[0, 0]], [[1, 0]], [0.5], [[1, 0]], [1.0], [[[3, 0.01]]], [[[-1, 0]]], [[0.5]], 5.0, 0.1)
+    assert abs(v[0, 1]) > 0.05  # steers sideways instead of ploughing on
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"positions": np.zeros((2, 3))}, "positions must have shape"),
+        ({"radii": [-0.5]}, "radii must be >= 0"),
+        ({"time_horizon": 0.0}, "time_horizon must be > 0"),
+        ({"time_step": -0.1}, "time_step must be > 0"),
+        ({"max_speeds": [-1.0]}, "max_speeds must be >= 0"),
+        ({"velocities": [[np.nan, 0]]}, "velocities contains non-finite"),
+        ({"neighbor_positions": np.zeros((1, 2))}, "neighbor_positions must have shape"),
+    ],
+)
+def test_bad_input_is_rejected(change, message):
+    args = dict(positions=[[0, 0]], velocities=[[0, 0]], radii=[0.5], pref_velocities=[[1, 0]], max_speeds=[1.0],
+                neighbor_positions=[[[2, 0]]], neighbor_velocities=[[[0, 0]]], neighbor_radii=[[0.5]],
+                time_horizon=5.0, time_step=0.1)  # fmt: skip
+    args.update(change)
+    with pytest.raises(ValueError, match=message):
+        orca_velocity(**args)
