@@ -93,7 +93,8 @@ class PedestrianAvoidanceEnv(gym.Env):
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(NUM_PRIMITIVES)
         self.observation_space = observation_space()
-        self.sim = Simulator(self.config, None)  # one episode in Python floats: the fast path
+        self.sim = Simulator(self.config, 1)
+        self._action = np.zeros(1, dtype=np.int64)
         self._started = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -101,30 +102,32 @@ class PedestrianAvoidanceEnv(gym.Env):
         checked = validate_episode_options(options)
         self.sim.set_episode(0, sample_episode(self.np_random, self.config), checked)
         self._started = True
-        return self.sim.observe(), self._info(False, False, False)
+        return self.sim.observe()[0], self._info(False, False, False)
 
     def step(self, action):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in [0, {NUM_PRIMITIVES}), got {action!r}")
-        c, g, t = self.sim.step(int(action))
+        self._action[0] = action
+        collision, goal, truncated = self.sim.step(self._action)
+        c, g, t = bool(collision[0]), bool(goal[0]), bool(truncated[0])
         reward = REWARD_COLLISION if c else (REWARD_GOAL if g else 0.0)
-        return self.sim.observe(), reward, c or g, t, self._info(c, g, t)
+        return self.sim.observe()[0], reward, c or g, t, self._info(c, g, t)
 
     def _info(self, collision: bool, goal: bool, timeout: bool) -> dict[str, Any]:
         return {
             "collision": collision,
             "goal_reached": goal,
             "timeout": timeout,
-            "state": self.sim.true_state(),
+            "state": self.sim.true_state(0),
         }
 
     def render(self):
         if self.render_mode == "rgb_array":
             from safenav.render import render_frame
 
-            return render_frame(self.sim.true_state())
+            return render_frame(self.sim.true_state(0))
         return None
 
 

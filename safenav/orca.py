@@ -21,17 +21,25 @@ Conventions are RVO2's:
   inputs: float32 inputs reproduce the single-precision library (``pyrvo``)
   to rounding, float64 inputs give the same algorithm in double precision.
 
-The simulator calls :func:`orca_velocity_xy`, which skips input validation and
-works on separate x/y component arrays, because it is on the hot path.
+The simulator calls :func:`orca_one_neighbor_scalar`, a numba-compiled closed
+form of the same computation for exactly one neighbour (the robot), because it is
+on the hot path; the tests check it against the general numpy code bit for bit.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from safenav.ops import ARRAY_OPS, Ops
+from numba import njit
 
-__all__ = ["RVO_EPSILON", "orca_lines", "orca_velocity", "orca_velocity_one_neighbor", "orca_velocity_xy"]
+__all__ = [
+    "RVO_EPSILON",
+    "orca_lines",
+    "orca_one_neighbor_scalar",
+    "orca_velocity",
+    "orca_velocity_one_neighbor",
+    "orca_velocity_xy",
+]
 
 #: Tolerance below which two half-plane directions count as parallel (RVO2's value).
 RVO_EPSILON = 1e-5
@@ -136,12 +144,11 @@ def _as(value, dtype, shape, name) -> np.ndarray:
     return arr
 
 
-def orca_lines(px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, inv_horizon, inv_step, ops: Ops = ARRAY_OPS):
+def orca_lines(px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, inv_horizon, inv_step):
     """ORCA half-planes of each agent against each neighbour (RVO2's agent ORCA lines).
 
     Agent arguments broadcast against neighbour arguments (``(n, 1)`` against
-    ``(n, k)``, or ``(n,)`` against ``(n,)`` for a single neighbour, or Python floats
-    with ``ops=SCALAR_OPS``). Returns
+    ``(n, k)``, or ``(n,)`` against ``(n,)`` for a single neighbour). Returns
     ``(point_x, point_y, dir_x, dir_y)``: a point on each line and its unit
     direction; permitted velocities lie to the left of the direction.
     """
@@ -155,28 +162,28 @@ def orca_lines(px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, inv_horizon,
     colliding = dist_sq <= comb_r_sq
     # w runs from the centre of the cut-off circle to the relative velocity; when the
     # agents already overlap, the cut-off circle of one time step is used instead.
-    inv_t = ops.where(colliding, inv_step, inv_horizon)
+    inv_t = np.where(colliding, inv_step, inv_horizon)
     wx = rel_vx - inv_t * rel_px
     wy = rel_vy - inv_t * rel_py
     w_len_sq = wx * wx + wy * wy
     dot = wx * rel_px + wy * rel_py
     circle = colliding | ((dot < 0) & (dot * dot > comb_r_sq * w_len_sq))
-    w_len = ops.sqrt(w_len_sq)
-    inv_w = ops.inv(w_len)
+    w_len = np.sqrt(w_len_sq)
+    inv_w = 1 / w_len
     unit_wx = wx * inv_w
     unit_wy = wy * inv_w
     cut_scale = comb_r * inv_t - w_len
     # Otherwise the relative velocity is projected on the nearer leg of the cone.
-    leg = ops.sqrt(dist_sq - comb_r_sq)
-    inv_d = ops.inv(dist_sq)
+    leg = np.sqrt(dist_sq - comb_r_sq)
+    inv_d = 1 / dist_sq
     left = rel_px * wy - rel_py * wx > 0
-    leg_dx = ops.where(left, rel_px * leg - rel_py * comb_r, -(rel_px * leg + rel_py * comb_r)) * inv_d
-    leg_dy = ops.where(left, rel_px * comb_r + rel_py * leg, -(-rel_px * comb_r + rel_py * leg)) * inv_d
+    leg_dx = np.where(left, rel_px * leg - rel_py * comb_r, -(rel_px * leg + rel_py * comb_r)) * inv_d
+    leg_dy = np.where(left, rel_px * comb_r + rel_py * leg, -(-rel_px * comb_r + rel_py * leg)) * inv_d
     proj = rel_vx * leg_dx + rel_vy * leg_dy
-    dx = ops.where(circle, unit_wy, leg_dx)
-    dy = ops.where(circle, -unit_wx, leg_dy)
-    ux = ops.where(circle, cut_scale * unit_wx, proj * leg_dx - rel_vx)
-    uy = ops.where(circle, cut_scale * unit_wy, proj * leg_dy - rel_vy)
+    dx = np.where(circle, unit_wy, leg_dx)
+    dy = np.where(circle, -unit_wx, leg_dy)
+    ux = np.where(circle, cut_scale * unit_wx, proj * leg_dx - rel_vx)
+    uy = np.where(circle, cut_scale * unit_wy, proj * leg_dy - rel_vy)
     return vx + 0.5 * ux, vy + 0.5 * uy, dx, dy
 
 
@@ -206,37 +213,107 @@ def orca_velocity_xy(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
     return rx, ry
 
 
-def orca_velocity_one_neighbor(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
-                               npx, npy, nvx, nvy, nradius, time_horizon, time_step,
-                               ops: Ops = ARRAY_OPS):  # fmt: skip
-    """:func:`orca_velocity_xy` for exactly one neighbour per agent: arrays ``(n,)``, or floats with ``SCALAR_OPS``.
+@njit(cache=True, inline="always")
+def orca_one_neighbor_scalar(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
+                             npx, npy, nvx, nvy, nradius, inv_horizon, inv_step):  # fmt: skip
+    """RVO2's velocity update for one agent and one neighbour, on floats (compiled with numba).
 
     With a single half-plane RVO2's linear programs reduce to a closed form: the
     preferred velocity clipped to the speed disc if it satisfies the half-plane;
     else its projection on the line, clamped to the chord inside the disc; and if
-    the line misses the disc, the fastest velocity along the line's normal
-    (linear program 3). The simulator uses this on its hot path.
+    the line misses the disc, the fastest velocity along the line's normal (linear
+    program 3). Same operations, in the same order, as :func:`orca_lines` and the
+    general linear programs, so the two agree bit for bit in float64.
     """
-    with ops.errstate():
-        lx, ly, dx, dy = orca_lines(
-            px, py, vx, vy, radius, npx, npy, nvx, nvy, nradius, 1 / time_horizon, 1 / time_step, ops
-        )
-        pref_sq = pref_x * pref_x + pref_y * pref_y
-        inv_pref = ops.inv(ops.sqrt(pref_sq))
-        outside = pref_sq > max_speed * max_speed
-        rx = ops.where(outside, pref_x * inv_pref * max_speed, pref_x)
-        ry = ops.where(outside, pref_y * inv_pref * max_speed, pref_y)
-        violated = dx * (ly - ry) - dy * (lx - rx) > 0
+    rel_px = npx - px
+    rel_py = npy - py
+    rel_vx = vx - nvx
+    rel_vy = vy - nvy
+    dist_sq = rel_px * rel_px + rel_py * rel_py
+    comb_r = radius + nradius
+    comb_r_sq = comb_r * comb_r
+    if dist_sq > comb_r_sq:
+        wx = rel_vx - inv_horizon * rel_px
+        wy = rel_vy - inv_horizon * rel_py
+        w_len_sq = wx * wx + wy * wy
+        dot = wx * rel_px + wy * rel_py
+        if dot < 0.0 and dot * dot > comb_r_sq * w_len_sq:  # project on the cut-off circle
+            w_len = np.sqrt(w_len_sq)
+            inv_w = 1.0 / w_len
+            unit_wx = wx * inv_w
+            unit_wy = wy * inv_w
+            dx, dy = unit_wy, -unit_wx
+            scale = comb_r * inv_horizon - w_len
+            ux, uy = scale * unit_wx, scale * unit_wy
+        else:  # project on the nearer leg of the cone
+            leg = np.sqrt(dist_sq - comb_r_sq)
+            inv_d = 1.0 / dist_sq
+            if rel_px * wy - rel_py * wx > 0.0:
+                dx = (rel_px * leg - rel_py * comb_r) * inv_d
+                dy = (rel_px * comb_r + rel_py * leg) * inv_d
+            else:
+                dx = -(rel_px * leg + rel_py * comb_r) * inv_d
+                dy = -(-rel_px * comb_r + rel_py * leg) * inv_d
+            proj = rel_vx * dx + rel_vy * dy
+            ux, uy = proj * dx - rel_vx, proj * dy - rel_vy
+    else:  # already overlapping: resolve within one time step
+        wx = rel_vx - inv_step * rel_px
+        wy = rel_vy - inv_step * rel_py
+        w_len = np.sqrt(wx * wx + wy * wy)
+        inv_w = 1.0 / w_len
+        unit_wx = wx * inv_w
+        unit_wy = wy * inv_w
+        dx, dy = unit_wy, -unit_wx
+        scale = comb_r * inv_step - w_len
+        ux, uy = scale * unit_wx, scale * unit_wy
+    lx = vx + 0.5 * ux
+    ly = vy + 0.5 * uy
+    # Linear program 2 with one line.
+    pref_sq = pref_x * pref_x + pref_y * pref_y
+    if pref_sq > max_speed * max_speed:
+        inv_pref = 1.0 / np.sqrt(pref_sq)
+        rx, ry = pref_x * inv_pref * max_speed, pref_y * inv_pref * max_speed
+    else:
+        rx, ry = pref_x, pref_y
+    if dx * (ly - ry) - dy * (lx - rx) > 0.0:
         dot = lx * dx + ly * dy
         disc = dot * dot + max_speed * max_speed - (lx * lx + ly * ly)
-        sqrt_disc = ops.sqrt(disc)
-        t = dx * (pref_x - lx) + dy * (pref_y - ly)
-        t = ops.minimum(ops.maximum(t, -dot - sqrt_disc), -dot + sqrt_disc)
-        on_line = violated & (disc >= 0)
-        missed = violated & (disc < 0)
-        rx = ops.where(on_line, lx + t * dx, ops.where(missed, -dy * max_speed, rx))
-        ry = ops.where(on_line, ly + t * dy, ops.where(missed, dx * max_speed, ry))
+        if disc < 0.0:  # linear program 3
+            rx, ry = -dy * max_speed, dx * max_speed
+        else:
+            sqrt_disc = np.sqrt(disc)
+            t_left = -dot - sqrt_disc
+            t_right = -dot + sqrt_disc
+            t = dx * (pref_x - lx) + dy * (pref_y - ly)
+            if t < t_left:
+                t = t_left
+            elif t > t_right:
+                t = t_right
+            rx, ry = lx + t * dx, ly + t * dy
     return rx, ry
+
+
+@njit(cache=True)
+def _orca_rows(px, py, vx, vy, radius, pref_x, pref_y, max_speed, npx, npy, nvx, nvy, nradius,
+               inv_horizon, inv_step, out_x, out_y):  # fmt: skip
+    for i in range(px.shape[0]):
+        out_x[i], out_y[i] = orca_one_neighbor_scalar(
+            px[i], py[i], vx[i], vy[i], radius[i], pref_x[i], pref_y[i], max_speed[i],
+            npx[i], npy[i], nvx[i], nvy[i], nradius[i], inv_horizon, inv_step,
+        )  # fmt: skip
+
+
+def orca_velocity_one_neighbor(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
+                               npx, npy, nvx, nvy, nradius, time_horizon, time_step):  # fmt: skip
+    """:func:`orca_velocity_xy` for exactly one neighbour per agent, compiled; all arrays ``(n,)``.
+
+    Computes in float64 (inputs are converted) and returns ``(vx, vy)``.
+    """
+    args = [np.ascontiguousarray(a, dtype=np.float64) for a in
+            (px, py, vx, vy, radius, pref_x, pref_y, max_speed, npx, npy, nvx, nvy, nradius)]  # fmt: skip
+    out_x, out_y = np.empty_like(args[0]), np.empty_like(args[0])
+    _orca_rows(*args, 1.0 / float(time_horizon), 1.0 / float(time_step), out_x, out_y)
+    return out_x, out_y
 
 
 def _linear_program1(lines, valid, line_no, radius, opt_x, opt_y, direction_opt):

@@ -1,13 +1,11 @@
 """Pedestrian policies: how the dynamic obstacle chooses its velocity each step.
 
-A policy is called on the whole batch of episodes at once. It receives the
-simulator's state (:class:`~safenav.sim.BatchState`) and returns the
-pedestrians' new velocities ``(vx, vy)``. In a batch every field is an array
-shaped ``(n_envs,)`` and ``ops`` is :data:`~safenav.ops.ARRAY_OPS`; in the single
-environment every field is a Python float and ``ops`` is
-:data:`~safenav.ops.SCALAR_OPS` (a policy that needs arrays can convert). The
-simulator then moves the pedestrians by ``velocity * dt``. A pedestrian within
-``goal_tolerance`` of its goal stops, whatever its policy.
+A policy is called on the whole batch of episodes at once (the single
+environment is a batch of one). It receives the simulator's
+:class:`~safenav.state.BatchState` and returns the pedestrians' new velocities
+``(vx, vy)``, each an array shaped ``(n_envs,)``. The simulator then moves the
+pedestrians by ``velocity * dt``. A pedestrian within ``goal_tolerance`` of its
+goal stops, whatever its policy.
 
 Policies (Lütjens et al. 2019, Sec. IV-B: "RVO, GA3C-CADRL, or non-cooperative
 or static"):
@@ -27,15 +25,14 @@ A learned policy (GA3C-CADRL) fits the same interface: subclass
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
+from numba import njit
 
-from safenav.ops import ARRAY_OPS, Ops
-from safenav.orca import orca_velocity_one_neighbor
-
-if TYPE_CHECKING:
-    from safenav.sim import BatchState
+from safenav import state as S
+from safenav.orca import orca_one_neighbor_scalar
+from safenav.state import BatchState
 
 __all__ = [
     "PEDESTRIAN_POLICIES",
@@ -44,6 +41,7 @@ __all__ = [
     "RVOPedestrian",
     "StaticPedestrian",
     "make_pedestrian_policy",
+    "preferred_velocity",
 ]
 
 
@@ -52,22 +50,53 @@ class PedestrianPolicy:
 
     name: ClassVar[str]
 
-    def velocities(self, state: BatchState, dt: float, ops: Ops = ARRAY_OPS) -> tuple[Any, Any]:
-        """New pedestrian velocities ``(vx, vy)`` in m/s, each shaped like the state's fields."""
+    def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """New pedestrian velocities ``(vx, vy)`` in m/s, each ``(n_envs,)``."""
         raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 
 
-def preferred_velocity(state: BatchState, dt: float, ops: Ops = ARRAY_OPS) -> tuple[Any, Any]:
-    """Velocity at the preferred speed towards the pedestrian's goal, slowed so as not to overshoot it."""
-    to_x = state.ped_goal_x - state.ped_x
-    to_y = state.ped_goal_y - state.ped_y
-    dist = ops.sqrt(to_x * to_x + to_y * to_y)
-    with ops.errstate():
-        scale = ops.where(dist > 0, ops.minimum(state.ped_speed, dist / dt) * ops.inv(dist), 0.0)
+@njit(cache=True, inline="always")
+def _preferred(data, i, dt):
+    # Towards the goal at the preferred speed, slowed so as not to overshoot it.
+    to_x = data[S.PED_GOAL_X, i] - data[S.PED_X, i]
+    to_y = data[S.PED_GOAL_Y, i] - data[S.PED_Y, i]
+    dist = np.sqrt(to_x * to_x + to_y * to_y)
+    if dist > 0.0:
+        scale = min(data[S.PED_SPEED, i], dist / dt) * (1.0 / dist)
+    else:
+        scale = 0.0
     return to_x * scale, to_y * scale
+
+
+@njit(cache=True)
+def _preferred_rows(data, dt, out_x, out_y):
+    for i in range(data.shape[1]):
+        out_x[i], out_y[i] = _preferred(data, i, dt)
+
+
+@njit(cache=True)
+def _rvo_rows(data, dt, inv_horizon, inflation, out_x, out_y):
+    inv_step = 1.0 / dt
+    for i in range(data.shape[1]):
+        pref_x, pref_y = _preferred(data, i, dt)
+        speed = data[S.ROBOT_SPEED, i]
+        out_x[i], out_y[i] = orca_one_neighbor_scalar(
+            data[S.PED_X, i], data[S.PED_Y, i], data[S.PED_VX, i], data[S.PED_VY, i],
+            data[S.PED_RADIUS, i] * inflation, pref_x, pref_y, data[S.PED_SPEED, i],
+            data[S.ROBOT_X, i], data[S.ROBOT_Y, i],
+            speed * data[S.HEADING_COS, i], speed * data[S.HEADING_SIN, i],
+            data[S.ROBOT_RADIUS, i] * inflation, inv_horizon, inv_step,
+        )  # fmt: skip
+
+
+def preferred_velocity(state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity at the preferred speed towards each pedestrian's goal, slowed so as not to overshoot it."""
+    out_x, out_y = np.empty(state.n_envs), np.empty(state.n_envs)
+    _preferred_rows(state.data, float(dt), out_x, out_y)
+    return out_x, out_y
 
 
 class NonCooperativePedestrian(PedestrianPolicy):
@@ -75,8 +104,8 @@ class NonCooperativePedestrian(PedestrianPolicy):
 
     name = "noncooperative"
 
-    def velocities(self, state: BatchState, dt: float, ops: Ops = ARRAY_OPS) -> tuple[Any, Any]:
-        return preferred_velocity(state, dt, ops)
+    def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        return preferred_velocity(state, dt)
 
 
 class StaticPedestrian(PedestrianPolicy):
@@ -84,9 +113,8 @@ class StaticPedestrian(PedestrianPolicy):
 
     name = "static"
 
-    def velocities(self, state: BatchState, dt: float, ops: Ops = ARRAY_OPS) -> tuple[Any, Any]:
-        zero = state.ped_x * 0.0
-        return zero, zero
+    def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(state.n_envs), np.zeros(state.n_envs)
 
 
 class RVOPedestrian(PedestrianPolicy):
@@ -108,17 +136,10 @@ class RVOPedestrian(PedestrianPolicy):
         self.time_horizon = float(time_horizon)
         self.radius_inflation = float(radius_inflation)
 
-    def velocities(self, state: BatchState, dt: float, ops: Ops = ARRAY_OPS) -> tuple[Any, Any]:
-        pref_x, pref_y = preferred_velocity(state, dt, ops)
-        robot_vx = state.robot_speed * state.heading_cos
-        robot_vy = state.robot_speed * state.heading_sin
-        return orca_velocity_one_neighbor(
-            state.ped_x, state.ped_y, state.ped_vx, state.ped_vy,
-            state.ped_radius * self.radius_inflation, pref_x, pref_y, state.ped_speed,
-            state.robot_x, state.robot_y, robot_vx, robot_vy,
-            state.robot_radius * self.radius_inflation,
-            self.time_horizon, dt, ops,
-        )  # fmt: skip
+    def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        out_x, out_y = np.empty(state.n_envs), np.empty(state.n_envs)
+        _rvo_rows(state.data, float(dt), 1.0 / self.time_horizon, self.radius_inflation, out_x, out_y)
+        return out_x, out_y
 
     def __repr__(self) -> str:
         return f"RVOPedestrian(time_horizon={self.time_horizon}, radius_inflation={self.radius_inflation})"

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from safenav.ops import SCALAR_OPS
 from safenav.orca import orca_lines, orca_velocity, orca_velocity_one_neighbor
 
 pyrvo = pytest.importorskip("pyrvo", reason="the RVO2 oracle; `make test` installs it")
@@ -91,17 +90,14 @@ def test_float64_agrees_with_float32_reference(rng):
     assert np.quantile(np.abs(ours - ref).max(-1), 0.99) < 1e-5
 
 
-def test_fast_path_and_scalar_path_equal_general(rng):
+def test_compiled_one_neighbor_kernel_equals_general(rng):
     cases = [a.astype(np.float64) for a in random_cases(rng, 2000, 1)]
     pos, vel, radius, pref, max_speed, npos, nvel, nrad = cases
     general = orca_velocity(*cases, 5.0, 0.1)
     args = (pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], radius, pref[:, 0], pref[:, 1], max_speed,
             npos[:, 0, 0], npos[:, 0, 1], nvel[:, 0, 0], nvel[:, 0, 1], nrad[:, 0], 5.0, 0.1)  # fmt: skip
     fast = np.stack(orca_velocity_one_neighbor(*args), axis=-1)
-    np.testing.assert_array_equal(fast, general)
-    for i in range(0, 2000, 7):
-        scalar = orca_velocity_one_neighbor(*(float(a[i]) if np.ndim(a) else a for a in args), ops=SCALAR_OPS)
-        assert scalar == tuple(fast[i]), i
+    np.testing.assert_array_equal(fast, general)  # bit for bit: the simulator runs this kernel
 
 
 def test_unconstrained_agent_keeps_preferred_velocity():
