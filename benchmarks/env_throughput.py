@@ -78,8 +78,12 @@ def main() -> None:
         "machine": _common.machine(),
     }
     path = _common.write("env_throughput", figures)
-    print(f"single env (gymnasium.make, RVO): {figures['single_env_steps_per_s']:>12,.0f} steps/s   (target >= {SINGLE_TARGET:,})")
-    print(f"vector env ({N_ENVS} envs, RVO):    {figures['vector_env_steps_per_s']:>12,.0f} env-steps/s (target >= {VECTOR_TARGET:,})")
+    print(
+        f"single env (gymnasium.make, RVO): {figures['single_env_steps_per_s']:>12,.0f} steps/s   (target >= {SINGLE_TARGET:,})"
+    )
+    print(
+        f"vector env ({N_ENVS} envs, RVO):    {figures['vector_env_steps_per_s']:>12,.0f} env-steps/s (target >= {VECTOR_TARGET:,})"
+    )
     print(f"medians of {repeats} timed chunks each; written to {path}")
 
 

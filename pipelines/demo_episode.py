@@ -36,7 +36,9 @@ def main(argv: list[str] | None = None) -> Path:
         record = record_episode(env, goal_seeking_action, seed=args.seed)
         outcome = "collision" if record.collision else "goal" if record.goal_reached else "timeout"
         plot_episode(record, ax=ax, title=f"pedestrian: {policy} -> {outcome} ({record.num_steps * record.dt:.1f} s)")
-    fig.suptitle(f"safenav/PedestrianAvoidance-v0, seed {args.seed}: a goal-seeking robot (orange) and a pedestrian (blue)")
+    fig.suptitle(
+        f"safenav/PedestrianAvoidance-v0, seed {args.seed}: a goal-seeking robot (orange) and a pedestrian (blue)"
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90, bbox_inches="tight")
     plt.close(fig)

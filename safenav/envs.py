@@ -213,7 +213,9 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
             # (num_envs, 2) for a vector key or (num_envs,) for a scalar key: one value per sub-env.
             batched = arr.ndim == (2 if key in VECTOR_OPTION_KEYS else 1)
             if batched and arr.shape[0] != self.num_envs:
-                raise ValueError(f"reset option {key!r} has {arr.shape[0]} rows, expected {self.num_envs} (one per sub-env)")
+                raise ValueError(
+                    f"reset option {key!r} has {arr.shape[0]} rows, expected {self.num_envs} (one per sub-env)"
+                )
             for i in range(self.num_envs):
                 per_env[i][key] = arr[i] if batched else value
         return [validate_episode_options(o) for o in per_env]

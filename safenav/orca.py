@@ -29,7 +29,6 @@ on the hot path; the tests check it against the general numpy code bit for bit.
 from __future__ import annotations
 
 import numpy as np
-
 from numba import njit
 
 __all__ = [
@@ -404,9 +403,7 @@ def _linear_program3(lines, begin_line, radius, rx, ry):
             inv = 1 / np.sqrt(bx * bx + by * by)
             proj[2][:, j] = bx * inv
             proj[3][:, j] = by * inv
-        fail_at, nx, ny = _linear_program2(
-            tuple(proj), proj_valid, radius, -dy[:, i], dx[:, i], True
-        )
+        fail_at, nx, ny = _linear_program2(tuple(proj), proj_valid, radius, -dy[:, i], dx[:, i], True)
         # A failure here is floating-point noise (the result is feasible by construction):
         # RVO2 keeps the previous result then, and so do we.
         take = act & (fail_at >= i)

@@ -158,9 +158,7 @@ def make_pedestrian_policy(policy: str | PedestrianPolicy, **kwargs) -> Pedestri
             raise ValueError(f"pedestrian_kwargs {sorted(kwargs)} given with a ready policy {policy!r}")
         return policy
     if policy not in PEDESTRIAN_POLICIES:
-        raise ValueError(
-            f"unknown pedestrian policy {policy!r}; valid choices: {sorted(PEDESTRIAN_POLICIES)}"
-        )
+        raise ValueError(f"unknown pedestrian policy {policy!r}; valid choices: {sorted(PEDESTRIAN_POLICIES)}")
     try:
         return PEDESTRIAN_POLICIES[policy](**kwargs)
     except TypeError as err:

@@ -21,7 +21,9 @@ def render_frame(state: dict[str, Any], size: int = 400, extent: float | None = 
     The view is centred between the robot and its goal and spans ``extent`` m
     (by default enough to show both agents and both goals).
     """
-    points = np.stack([state["robot_position"], state["robot_goal"], state["pedestrian_position"], state["pedestrian_goal"]])
+    points = np.stack(
+        [state["robot_position"], state["robot_goal"], state["pedestrian_position"], state["pedestrian_goal"]]
+    )
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre = (lo + hi) / 2
     span = extent if extent is not None else float(np.max(hi - lo)) + 4 * max(float(state["robot_radius"]), 0.5)

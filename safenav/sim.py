@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
-
 from numba import njit
 
 from safenav import state as S
@@ -181,7 +180,9 @@ def validate_episode_options(options: Any) -> dict[str, Any]:
     if options is None:
         return {}
     if not isinstance(options, dict):
-        raise ValueError(f"reset options must be a dict with keys from {list(RESET_OPTION_KEYS)}, got {type(options).__name__}")
+        raise ValueError(
+            f"reset options must be a dict with keys from {list(RESET_OPTION_KEYS)}, got {type(options).__name__}"
+        )
     unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; valid keys: {list(RESET_OPTION_KEYS)}")
@@ -199,9 +200,8 @@ def validate_episode_options(options: Any) -> dict[str, Any]:
         if key in ("robot_radius", "pedestrian_radius", "pedestrian_speed") and not arr > 0:
             raise ValueError(f"reset option {key!r} must be > 0, got {value!r}")
         out[key] = arr if shape else float(arr)
-    if "robot_goal" in out or "robot_position" in out:
-        if "robot_heading" not in out:
-            out["_heading_to_goal"] = True
+    if ("robot_goal" in out or "robot_position" in out) and "robot_heading" not in out:
+        out["_heading_to_goal"] = True  # the robot faces its (new) goal
     return out
 
 

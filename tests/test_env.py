@@ -47,9 +47,11 @@ def test_generated_paths_cross(rng):
         _, info = env.reset(seed=seed)
         s = info["state"]
         r0, r1, p0, p1 = s["robot_position"], s["robot_goal"], s["pedestrian_position"], s["pedestrian_goal"]
+
         # Segments r0-r1 and p0-p1 intersect.
         def side(a, b, c):
             return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
         assert side(r0, r1, p0) != side(r0, r1, p1) and side(p0, p1, r0) != side(p0, p1, r1), seed
         assert 4.0 <= np.linalg.norm(r1 - r0) <= 8.0
 
@@ -91,7 +93,7 @@ def test_collision_at_sum_of_radii():
     env.reset(options={"robot_position": [0, 0], "robot_goal": [10, 0], "pedestrian_position": [3, 0],
                        "pedestrian_goal": [3, 0]})  # fmt: skip
     # Centres start 3 m apart and close at 0.1 m per step: contact (1.0 m) after 20 steps.
-    for step in range(1, 30):
+    for step in range(1, 30):  # noqa: B007 (the count is checked after the loop)
         _, reward, terminated, truncated, info = env.step(STRAIGHT)
         gap = np.linalg.norm(info["state"]["robot_position"] - info["state"]["pedestrian_position"])
         if terminated:
@@ -105,7 +107,7 @@ def test_goal_reached_within_tolerance():
     env = PedestrianAvoidanceEnv(pedestrian="static")
     env.reset(options={"robot_position": [0, 0], "robot_goal": [2, 0], "pedestrian_position": [0, 30],
                        "pedestrian_goal": [0, 30]})  # fmt: skip
-    for step in range(1, 30):
+    for step in range(1, 30):  # noqa: B007 (the count is checked after the loop)
         _, reward, terminated, truncated, info = env.step(STRAIGHT)
         if terminated:
             break
@@ -170,7 +172,10 @@ def test_rvo_time_horizon_is_configurable():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"pedestrian": "ga3c"}, r"unknown pedestrian policy 'ga3c'; valid choices: \['noncooperative', 'rvo', 'static'\]"),
+        (
+            {"pedestrian": "ga3c"},
+            r"unknown pedestrian policy 'ga3c'; valid choices: \['noncooperative', 'rvo', 'static'\]",
+        ),
         ({"robot_radius": 0.0}, "robot_radius must be a finite number > 0"),
         ({"pedestrian_radius": -0.5}, "pedestrian_radius must be a finite number > 0"),
         ({"robot_speed": -1.0}, "robot_speed must be a finite number > 0"),

@@ -3,8 +3,15 @@
 import numpy as np
 import pytest
 
-from safenav import NOVEL_CONDITIONS, OBS_FIELDS, CorruptObservation, CorruptObservationVector, ObservationCorruption
-from safenav import PedestrianAvoidanceEnv, PedestrianAvoidanceVectorEnv
+from safenav import (
+    NOVEL_CONDITIONS,
+    OBS_FIELDS,
+    CorruptObservation,
+    CorruptObservationVector,
+    ObservationCorruption,
+    PedestrianAvoidanceEnv,
+    PedestrianAvoidanceVectorEnv,
+)
 from safenav.novelty import corrupt_observations
 
 POS, VEL, GOAL = OBS_FIELDS["pedestrian_position"], OBS_FIELDS["pedestrian_velocity"], OBS_FIELDS["goal_position"]

@@ -36,7 +36,9 @@ def test_single_and_vector_trajectories_identical(pedestrian):
                     episodes += 1
                     collisions += info["collision"]
             np.testing.assert_array_equal(obs, vobs[i])  # bit-identical, not just close
-            np.testing.assert_array_equal(info["state"]["pedestrian_position"], vinfo["state"]["pedestrian_position"][i])
+            np.testing.assert_array_equal(
+                info["state"]["pedestrian_position"], vinfo["state"]["pedestrian_position"][i]
+            )
     assert episodes > 30  # many episode boundaries were crossed
     if pedestrian != "rvo":
         assert collisions > 0
