@@ -1,0 +1,328 @@
+"""The collision predictor: a bootstrapped ensemble of LSTMs with MC-dropout, batched in one forward.
+
+Lütjens et al. (2019), Sec. III-A/B: each of ``num_members`` one-layer LSTMs
+(16 units, sigmoid head) predicts P(collision | o_{t-l:t}, u_{t-l:t}) for a
+candidate primitive ``u_t``; each member is sampled ``num_dropout_samples`` times
+with different dropout masks (keep probability 0.7), giving N = members x samples
+predictions per primitive, whose mean and variance feed the MPC.
+
+Layout and conventions:
+
+- Member weights are stacked, ``(members, in, 4H)``, and applied with
+  ``torch.bmm``: one forward evaluates every member, dropout sample, episode and
+  primitive together. Gate order is ``nn.LSTM``'s (input, forget, cell, output).
+- Each step's input is the observation and the one-hot action taken; at the last
+  step the action is the candidate primitive.
+- A window holds ``history_length`` past steps and the current one, left-padded;
+  padded steps leave the LSTM state untouched (masking, as in the paper), so a
+  short history is exactly a shorter sequence.
+- MC-dropout uses explicit masks, the same at every step of a sequence (variational
+  dropout for RNNs, Gal & Ghahramani 2016), on the sites named in
+  ``dropout_sites``: ``input`` (the step's input vector), ``recurrent`` (the
+  state fed back into the gates) and ``output`` (the last state before the head).
+  Masks are scaled by ``1 / keep_prob`` and drawn from a passed-in generator.
+- Samples come out as ``(members, dropout_samples, batch, primitives)``;
+  :func:`sample_mean` and :func:`sample_variance` reduce over the N passes.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from safenav.primitives import NUM_PRIMITIVES
+from safenav.sim import OBS_DIM
+
+__all__ = [
+    "DROPOUT_SITES",
+    "EnsembleConfig",
+    "LSTMEnsemble",
+    "bootstrap_indices",
+    "load_ensemble",
+    "sample_mean",
+    "sample_variance",
+    "save_ensemble",
+]
+
+DROPOUT_SITES = ("input", "recurrent", "output")
+# Rows (dropout sample x episode) per chunk of the last-step computation; sized so that
+# one chunk's gate tensor (members x rows x 4 x P x H floats) stays within the L2 cache.
+_ROW_CHUNK = 96
+_FORMAT = "safenav.LSTMEnsemble/1"
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    """Architecture and uncertainty sampling of the collision predictor (paper values by default)."""
+
+    num_members: int = 5
+    hidden_size: int = 16
+    num_dropout_samples: int = 20
+    keep_prob: float = 0.7
+    dropout_sites: tuple[str, ...] = DROPOUT_SITES
+    #: past steps l in o_{t-l:t-1}; the window is l + 1 steps long
+    history_length: int = 4
+    obs_dim: int = OBS_DIM
+    num_primitives: int = NUM_PRIMITIVES
+
+    def __post_init__(self) -> None:
+        for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not (isinstance(self.history_length, int) and self.history_length >= 0):
+            raise ValueError(f"history_length must be an integer >= 0 (past steps), got {self.history_length!r}")
+        if not (isinstance(self.keep_prob, int | float) and 0.0 < self.keep_prob <= 1.0):
+            raise ValueError(f"keep_prob must lie in (0, 1] (1 = no dropout), got {self.keep_prob!r}")
+        sites = tuple(self.dropout_sites)
+        unknown = [s for s in sites if s not in DROPOUT_SITES]
+        if unknown:
+            raise ValueError(f"unknown dropout site(s) {unknown}; valid: {list(DROPOUT_SITES)}")
+        object.__setattr__(self, "dropout_sites", sites)
+
+    @property
+    def input_size(self) -> int:
+        return self.obs_dim + self.num_primitives
+
+    @property
+    def window(self) -> int:
+        return self.history_length + 1
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> EnsembleConfig:
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"unknown ensemble setting(s) {unknown}; valid: {sorted(names)}")
+        values = dict(values)
+        if "dropout_sites" in values:
+            values["dropout_sites"] = tuple(values["dropout_sites"])
+        return cls(**values)
+
+
+def sample_mean(samples: torch.Tensor) -> torch.Tensor:
+    """Mean over the N = members x dropout samples passes: ``(M, S, B, P) -> (B, P)``."""
+    return samples.mean(dim=(0, 1))
+
+
+def sample_variance(samples: torch.Tensor) -> torch.Tensor:
+    """Unbiased sample variance over the N passes: ``(M, S, B, P) -> (B, P)`` (zero when N = 1)."""
+    flat = samples.reshape(-1, *samples.shape[2:])  # (N, B, P)
+    if flat.shape[0] < 2:
+        return torch.zeros_like(flat[0])
+    return flat.var(dim=0, unbiased=True)
+
+
+def bootstrap_indices(num_samples: int, num_members: int, rng: np.random.Generator) -> np.ndarray:
+    """One bootstrap sample per member: ``(members, num_samples)`` indices drawn with replacement."""
+    if num_samples < 1:
+        raise ValueError("the experience set is empty: collect episodes before resampling")
+    return rng.integers(0, num_samples, size=(num_members, num_samples))
+
+
+class LSTMEnsemble(nn.Module):
+    """``num_members`` LSTMs with stacked weights (see the module docstring)."""
+
+    def __init__(self, config: EnsembleConfig | None = None, *, generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        self.config = config = config or EnsembleConfig()
+        m, h, d = config.num_members, config.hidden_size, config.input_size
+        # nn.LSTM's initialisation: U(-1/sqrt(H), 1/sqrt(H)) for every weight and bias.
+        bound = 1.0 / math.sqrt(h)
+
+        def uniform(*shape: int) -> nn.Parameter:
+            return nn.Parameter(torch.empty(*shape).uniform_(-bound, bound, generator=generator))
+
+        self.weight_ih = uniform(m, d, 4 * h)  # (members, in, 4H)
+        self.weight_hh = uniform(m, h, 4 * h)  # (members, H, 4H)
+        self.bias = uniform(m, 1, 4 * h)  # (members, 1, 4H): nn.LSTM's bias_ih + bias_hh
+        self.head_weight = uniform(m, h, 1)  # (members, H, 1)
+        self.head_bias = uniform(m, 1, 1)
+
+    # -- dropout masks -------------------------------------------------------------------------
+    def draw_masks(self, rows: int, generator: torch.Generator | None, enabled: bool = True) -> dict[str, torch.Tensor]:
+        """Dropout masks ``(members, rows, width)`` per site, scaled by 1 / keep_prob (ones when disabled)."""
+        cfg = self.config
+        widths = {"input": cfg.input_size, "recurrent": cfg.hidden_size, "output": cfg.hidden_size}
+        masks = {}
+        for site, width in widths.items():
+            if enabled and site in cfg.dropout_sites and cfg.keep_prob < 1.0:
+                keep = torch.rand(cfg.num_members, rows, width, generator=generator) < cfg.keep_prob
+                masks[site] = keep.to(torch.float32) / cfg.keep_prob
+            else:
+                masks[site] = None
+        return masks
+
+    # -- the recurrence --------------------------------------------------------------------------
+    def _cell(self, gates: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        i, f, g, o = gates.chunk(4, dim=-1)
+        c_new = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        return torch.sigmoid(o) * torch.tanh(c_new), c_new
+
+    def _run_history(self, inputs: torch.Tensor, valid: torch.Tensor, masks: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """LSTM state after the history steps: inputs ``(M, R, T, in)``, valid ``(M, R, T)`` -> h, c ``(M, R, H)``."""
+        m, r, t, _ = inputs.shape
+        h = inputs.new_zeros(m, r, self.config.hidden_size)
+        c = torch.zeros_like(h)
+        for step in range(t):
+            x = inputs[:, :, step]
+            if masks["input"] is not None:
+                x = x * masks["input"]
+            h_in = h if masks["recurrent"] is None else h * masks["recurrent"]
+            gates = torch.baddbmm(self.bias, x, self.weight_ih) + torch.bmm(h_in, self.weight_hh)
+            h_new, c_new = self._cell(gates, c)
+            keep = valid[:, :, step, None]
+            h = torch.where(keep, h_new, h)  # padded steps leave the state untouched
+            c = torch.where(keep, c_new, c)
+        return h, c
+
+    def _head(self, h: torch.Tensor, masks: dict) -> torch.Tensor:
+        """Logits from states ``(M, R, H)`` -> ``(M, R)`` or ``(M, R, P, H)`` -> ``(M, R, P)``."""
+        mask = masks["output"]
+        if mask is not None:
+            h = h * (mask if h.dim() == 3 else mask[:, :, None, :])
+        flat = h.reshape(h.shape[0], -1, h.shape[-1])  # (M, rows, H)
+        logits = torch.baddbmm(self.head_bias, flat, self.head_weight)  # (M, rows, 1)
+        return logits.reshape(h.shape[:-1])
+
+    def sequence_logits(
+        self,
+        inputs: torch.Tensor,
+        valid: torch.Tensor,
+        generator: torch.Generator | None = None,
+        dropout: bool = True,
+    ) -> torch.Tensor:
+        """Collision logits of whole windows (training): inputs ``(M, B, T, in)``, valid ``(M, B, T)`` -> ``(M, B)``.
+
+        Each member gets its own batch (its bootstrap sample); the last step holds the
+        action that was taken. ``dropout`` draws one mask per sequence and site.
+        """
+        self._check_inputs(inputs, valid)
+        masks = self.draw_masks(inputs.shape[1], generator, enabled=dropout)
+        h, _ = self._run_history(inputs, valid, masks)
+        return self._head(h, masks)
+
+    def primitive_samples(
+        self,
+        history: torch.Tensor,
+        history_valid: torch.Tensor,
+        obs: torch.Tensor,
+        generator: torch.Generator | None = None,
+        dropout: bool = True,
+    ) -> torch.Tensor:
+        """P(collision) of every primitive, for every member and dropout sample: ``(M, S, B, P)``.
+
+        Args:
+            history: ``(B, l, in)`` the last ``l`` steps (observation and one-hot
+                action taken), oldest first, left-padded.
+            history_valid: ``(B, l)`` bool, False on padding.
+            obs: ``(B, obs_dim)`` the current observation.
+            generator: source of the dropout masks.
+            dropout: False gives each member's deterministic prediction S times.
+        """
+        cfg = self.config
+        b = obs.shape[0]
+        if history.shape != (b, cfg.history_length, cfg.input_size):
+            raise ValueError(
+                f"history must have shape ({b}, {cfg.history_length}, {cfg.input_size}) = (batch, history_length, "
+                f"obs_dim + num_primitives), got {tuple(history.shape)}"
+            )
+        if obs.shape != (b, cfg.obs_dim):
+            raise ValueError(f"obs must have shape (batch, {cfg.obs_dim}), got {tuple(obs.shape)}")
+        if history_valid.shape != (b, cfg.history_length):
+            raise ValueError(
+                f"history_valid must have shape ({b}, {cfg.history_length}), got {tuple(history_valid.shape)}"
+            )
+        m, s, p = cfg.num_members, cfg.num_dropout_samples, cfg.num_primitives
+        rows = s * b  # row = (sample, episode)
+        masks = self.draw_masks(rows, generator, enabled=dropout)
+        hist = history.unsqueeze(0).expand(s, -1, -1, -1).reshape(1, rows, cfg.history_length, -1).expand(m, -1, -1, -1)
+        valid = history_valid.unsqueeze(0).expand(s, -1, -1).reshape(1, rows, -1).expand(m, -1, -1)
+        h, c = self._run_history(hist, valid, masks)  # (M, rows, H)
+        # Last step: the observation part of the gates is shared by all primitives; the
+        # one-hot primitive adds one row of weight_ih (times its input-mask entry).
+        x_obs = obs.unsqueeze(0).expand(s, -1, -1).reshape(1, rows, -1).expand(m, -1, -1)
+        w_obs, w_prim = self.weight_ih[:, : cfg.obs_dim], self.weight_ih[:, cfg.obs_dim :]  # (M, obs, 4H), (M, P, 4H)
+        mask_in = masks["input"]
+        if mask_in is not None:
+            x_obs = x_obs * mask_in[..., : cfg.obs_dim]
+        h_in = h if masks["recurrent"] is None else h * masks["recurrent"]
+        base = torch.baddbmm(self.bias, x_obs, w_obs) + torch.bmm(h_in, self.weight_hh)  # (M, rows, 4H)
+        hid = cfg.hidden_size
+        # Gate-major layout (M, rows, 4, P, H): each gate's block is contiguous over (P, H),
+        # which keeps the element-wise work on the large last-step tensor cache-friendly.
+        w_prim = w_prim.reshape(m, p, 4, hid).transpose(1, 2)  # (M, 4, P, H)
+        base = base.reshape(m, rows, 4, 1, hid)
+        mask_out = masks["output"]
+        logits = torch.empty(m, rows, p)
+        for start in range(0, rows, _ROW_CHUNK):
+            sl = slice(start, start + _ROW_CHUNK)
+            if mask_in is not None:
+                prim = mask_in[:, sl, None, cfg.obs_dim :, None] * w_prim[:, None]  # (M, rows, 4, P, H)
+            else:
+                prim = w_prim[:, None]
+            gates = base[:, sl] + prim
+            c_new = torch.sigmoid(gates[:, :, 1]) * c[:, sl, None, :] + torch.sigmoid(gates[:, :, 0]) * torch.tanh(
+                gates[:, :, 2]
+            )
+            h_last = torch.sigmoid(gates[:, :, 3]) * torch.tanh(c_new)  # (M, chunk, P, H)
+            if mask_out is not None:
+                h_last = h_last * mask_out[:, sl, None, :]
+            chunk = h_last.shape[1]
+            out = torch.baddbmm(self.head_bias, h_last.reshape(m, chunk * p, hid), self.head_weight)
+            logits[:, sl] = out.reshape(m, chunk, p)
+        return torch.sigmoid(logits).reshape(m, s, b, p)
+
+    def _check_inputs(self, inputs: torch.Tensor, valid: torch.Tensor) -> None:
+        cfg = self.config
+        if inputs.dim() != 4 or inputs.shape[0] != cfg.num_members or inputs.shape[3] != cfg.input_size:
+            raise ValueError(
+                f"inputs must have shape (num_members={cfg.num_members}, batch, steps, {cfg.input_size}), "
+                f"got {tuple(inputs.shape)}"
+            )
+        if valid.shape != inputs.shape[:3]:
+            raise ValueError(f"valid must have shape {tuple(inputs.shape[:3])}, got {tuple(valid.shape)}")
+
+    def member_as_lstm(self, member: int) -> tuple[nn.LSTM, nn.Linear]:
+        """Member ``member`` as a plain ``nn.LSTM`` and ``nn.Linear`` head with the same weights (for checks)."""
+        cfg = self.config
+        lstm = nn.LSTM(cfg.input_size, cfg.hidden_size, batch_first=True)
+        head = nn.Linear(cfg.hidden_size, 1)
+        with torch.no_grad():
+            lstm.weight_ih_l0.copy_(self.weight_ih[member].T)
+            lstm.weight_hh_l0.copy_(self.weight_hh[member].T)
+            lstm.bias_ih_l0.copy_(self.bias[member, 0])
+            lstm.bias_hh_l0.zero_()
+            head.weight.copy_(self.head_weight[member].T)
+            head.bias.copy_(self.head_bias[member, 0])
+        return lstm, head
+
+
+def save_ensemble(ensemble: LSTMEnsemble, file: str | Path | IO[bytes]) -> None:
+    """Write the weights and the configuration (a plain dict, loadable with ``weights_only=True``)."""
+    torch.save({"format": _FORMAT, "config": asdict(ensemble.config), "state_dict": ensemble.state_dict()}, file)
+
+
+def load_ensemble(file: str | Path | IO[bytes] | bytes) -> LSTMEnsemble:
+    """Read a file written by :func:`save_ensemble`; ValueError if it is not one or does not match."""
+    source = io.BytesIO(file) if isinstance(file, bytes) else file
+    try:
+        payload = torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any unreadable file gets the same clear message
+        raise ValueError(f"{file!r} is not a saved safenav ensemble: {err}") from None
+    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
+        raise ValueError(f"{file!r} is not a saved safenav ensemble (expected format {_FORMAT!r})")
+    config = EnsembleConfig.from_dict(payload["config"])
+    ensemble = LSTMEnsemble(config)
+    try:
+        ensemble.load_state_dict(payload["state_dict"])
+    except RuntimeError as err:
+        raise ValueError(f"{file!r}: the weights do not match its configuration {config}: {err}") from None
+    return ensemble
