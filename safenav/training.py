@@ -1,0 +1,297 @@
+"""The observe-act-train loop (Lütjens et al. 2019, Sec. III-E) and evaluation rollouts.
+
+A training session (one seed) repeats for ``num_cycles`` cycles: run
+``episodes_per_cycle`` episodes in the vector env with the current MPC, add them
+with their labels to the experience set, draw one bootstrap sample per member,
+and retrain the members. Everything is seeded from the session seed.
+
+Choices the paper leaves open (documented here, configurable in TrainConfig):
+
+- **Labels.** ``episode`` is the paper's: every step of an episode is labelled 1 if
+  the episode ended in a collision. ``horizon`` labels a step 1 if a collision
+  follows within the next ``label_horizon`` steps (the step that collides included).
+- **Training.** Members continue from their current weights each cycle; Adam,
+  ``train_steps_per_cycle`` minibatches of ``batch_size`` windows drawn from each
+  member's own bootstrap sample; binary cross-entropy on the logits with dropout
+  on. With ``class_balance`` the positive class is weighted by negatives /
+  positives of the member's sample (capped at 100), since collisions are rare.
+- **Bootstrap.** Over steps (windows), with replacement, as many as the set holds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from safenav.agent import EnsembleAgent
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
+from safenav.envs import PedestrianAvoidanceVectorEnv
+from safenav.mpc import CostWeights, LinearSchedule
+from safenav.novelty import CorruptObservationVector, ObservationCorruption
+from safenav.sim import EnvConfig
+
+__all__ = ["LABELS", "EpisodeBatch", "ExperienceSet", "TrainConfig", "rollout", "train_session"]
+
+LABELS = ("episode", "horizon")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training session (defaults: the paper's where it states them)."""
+
+    num_cycles: int = 40
+    episodes_per_cycle: int = 256
+    train_steps_per_cycle: int = 300
+    batch_size: int = 256
+    learning_rate: float = 3e-3
+    label: str = "horizon"
+    label_horizon: int = 20
+    lambda_var_start: float = -50000.0
+    lambda_var_end: float = 200.0
+    #: cycles over which lambda_v rises; None = the whole session
+    lambda_var_cycles: int | None = None
+    lambda_coll: float = 25.0
+    lambda_goal: float = 2.0
+    class_balance: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle", "batch_size", "label_horizon"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.label not in LABELS:
+            raise ValueError(f"unknown label {self.label!r}; valid: {list(LABELS)}")
+        if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if self.lambda_var_cycles is not None and not (
+            isinstance(self.lambda_var_cycles, int) and self.lambda_var_cycles >= 1
+        ):
+            raise ValueError(f"lambda_var_cycles must be an integer >= 1 or None, got {self.lambda_var_cycles!r}")
+
+    @property
+    def schedule(self) -> LinearSchedule:
+        return LinearSchedule(self.lambda_var_start, self.lambda_var_end, self.lambda_var_cycles or self.num_cycles)
+
+    def weights(self, lambda_var: float) -> CostWeights:
+        return CostWeights(lambda_var, self.lambda_coll, self.lambda_goal)
+
+
+@dataclass
+class EpisodeBatch:
+    """Episodes from one rollout; per-step arrays are concatenated over episodes."""
+
+    obs: np.ndarray  # (steps, obs_dim) float32, what the agent observed
+    actions: np.ndarray  # (steps,) int64
+    episode: np.ndarray  # (steps,) int64, episode index within the batch
+    var_sum: np.ndarray  # (steps,) float64, sum over primitives of Var(P_coll) at the decision
+    collision: np.ndarray  # (episodes,) bool
+    goal: np.ndarray  # (episodes,) bool
+    timeout: np.ndarray  # (episodes,) bool
+    length: np.ndarray  # (episodes,) int64 steps
+    dt: float = 0.1
+
+    @property
+    def num_episodes(self) -> int:
+        return len(self.length)
+
+    def metrics(self) -> dict[str, float]:
+        """Collision, goal and timeout rates, time to goal (s, successes) and mean per-step variance sum."""
+        goal_time = self.length[self.goal] * self.dt
+        return {
+            "collision_rate": float(self.collision.mean()),
+            "goal_rate": float(self.goal.mean()),
+            "timeout_rate": float(self.timeout.mean()),
+            "time_to_goal": float(goal_time.mean()) if len(goal_time) else float("nan"),
+            "uncertainty_sum_var": float(self.var_sum.mean()) if len(self.var_sum) else float("nan"),
+            "episodes": float(self.num_episodes),
+        }
+
+
+def rollout(
+    agent: EnsembleAgent,
+    env_config: EnvConfig,
+    num_episodes: int,
+    seed: int,
+    corruption: ObservationCorruption | None = None,
+) -> EpisodeBatch:
+    """Run ``num_episodes`` episodes, one per sub-env of a vector env, to their end."""
+    env = PedestrianAvoidanceVectorEnv(num_episodes, **_env_kwargs(env_config))
+    if corruption is not None and not corruption.is_identity:
+        env = CorruptObservationVector(env, corruption)
+    obs, _ = env.reset(seed=seed)
+    agent.reset()
+    active = np.ones(num_episodes, dtype=bool)
+    outcome = np.zeros((3, num_episodes), dtype=bool)
+    length = np.zeros(num_episodes, dtype=np.int64)
+    log_obs, log_act, log_ep, log_var = [], [], [], []
+    actions = np.zeros(num_episodes, dtype=np.int64)
+    while active.any():
+        rows = np.flatnonzero(active)
+        chosen, diag = agent.act(obs[rows], rows)
+        agent.record(obs[rows], chosen, rows)
+        log_obs.append(obs[rows])
+        log_act.append(chosen)
+        log_ep.append(rows)
+        log_var.append(diag["var"].sum(axis=1))
+        actions[:] = 0
+        actions[rows] = chosen
+        obs, _, terminated, truncated, info = env.step(actions)
+        done = active & (terminated | truncated)
+        outcome[0] |= done & info["collision"]
+        outcome[1] |= done & info["goal_reached"]
+        outcome[2] |= done & truncated
+        length[rows] += 1
+        active &= ~done
+    order = np.argsort(np.concatenate(log_ep), kind="stable")  # group steps by episode, in time order
+    return EpisodeBatch(
+        obs=np.concatenate(log_obs)[order],
+        actions=np.concatenate(log_act).astype(np.int64)[order],
+        episode=np.concatenate(log_ep)[order],
+        var_sum=np.concatenate(log_var)[order],
+        collision=outcome[0],
+        goal=outcome[1],
+        timeout=outcome[2],
+        length=length,
+        dt=env_config.dt,
+    )
+
+
+def _env_kwargs(config: EnvConfig) -> dict:
+    from dataclasses import fields
+
+    return {f.name: getattr(config, f.name) for f in fields(EnvConfig)}
+
+
+class ExperienceSet:
+    """All steps seen in training, as model inputs, with each step's episode context for windows and labels."""
+
+    def __init__(self, config: EnsembleConfig) -> None:
+        self.config = config
+        self._inputs: list[np.ndarray] = []
+        self._position: list[np.ndarray] = []  # step index within its episode
+        self._to_end: list[np.ndarray] = []  # steps until the episode's end (0 = last step)
+        self._collided: list[np.ndarray] = []  # the step's episode ended in a collision
+
+    def add(self, batch: EpisodeBatch) -> None:
+        cfg = self.config
+        n = len(batch.actions)
+        inputs = np.zeros((n, cfg.input_size), dtype=np.float32)
+        inputs[:, : cfg.obs_dim] = batch.obs
+        inputs[np.arange(n), cfg.obs_dim + batch.actions] = 1.0
+        starts = np.concatenate([[0], np.cumsum(batch.length)[:-1]])
+        position = np.arange(n) - np.repeat(starts, batch.length)
+        self._inputs.append(inputs)
+        self._position.append(position)
+        self._to_end.append(np.repeat(batch.length, batch.length) - 1 - position)
+        self._collided.append(np.repeat(batch.collision, batch.length))
+
+    def __len__(self) -> int:
+        return sum(len(a) for a in self._inputs)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return tuple(np.concatenate(x) for x in (self._inputs, self._position, self._to_end, self._collided))
+
+    def labels(self, label: str, horizon: int) -> np.ndarray:
+        _, _, to_end, collided = self.arrays()
+        if label == "episode":
+            return collided.astype(np.float32)
+        if label == "horizon":
+            return (collided & (to_end < horizon)).astype(np.float32)
+        raise ValueError(f"unknown label {label!r}; valid: {list(LABELS)}")
+
+
+def _windows(inputs: np.ndarray, position: np.ndarray, index: np.ndarray, window: int):
+    """Input windows ending at steps ``index`` (any shape S): ``(*S, window, in)`` and valid ``(*S, window)``."""
+    offsets = np.arange(-window + 1, 1)
+    steps = index[..., None] + offsets  # (*S, window)
+    valid = offsets >= -position[index][..., None]
+    x = inputs[np.where(valid, steps, 0)]
+    x[~valid] = 0.0
+    return torch.from_numpy(x), torch.from_numpy(valid)
+
+
+def train_members(
+    ensemble: LSTMEnsemble,
+    optimizer: torch.optim.Optimizer,
+    experience: ExperienceSet,
+    config: TrainConfig,
+    rng: np.random.Generator,
+    generator: torch.Generator,
+) -> float:
+    """Resample and retrain every member on its own bootstrap sample; return the mean training loss."""
+    inputs, position, _, _ = experience.arrays()
+    labels = experience.labels(config.label, config.label_horizon)
+    boot = bootstrap_indices(len(labels), ensemble.config.num_members, rng)  # (M, n)
+    pos_weight = torch.ones(ensemble.config.num_members, 1)
+    if config.class_balance:
+        positives = labels[boot].sum(axis=1)
+        ratio = (boot.shape[1] - positives) / np.maximum(positives, 1.0)
+        pos_weight = torch.as_tensor(np.clip(ratio, 1.0, 100.0), dtype=torch.float32)[:, None]
+    ensemble.train()
+    losses = []
+    for _ in range(config.train_steps_per_cycle):
+        pick = boot[
+            np.arange(boot.shape[0])[:, None], rng.integers(0, boot.shape[1], (boot.shape[0], config.batch_size))
+        ]
+        x, valid = _windows(inputs, position, pick, ensemble.config.window)  # (M, B, T, in)
+        y = torch.from_numpy(labels[pick])
+        logits = ensemble.sequence_logits(x, valid, generator=generator)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y, pos_weight=pos_weight)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    ensemble.eval()
+    return float(np.mean(losses))
+
+
+@dataclass
+class SessionResult:
+    ensemble: LSTMEnsemble
+    cycles: list[dict[str, float]] = field(default_factory=list)
+
+
+def train_session(
+    seed: int,
+    env_config: EnvConfig | None = None,
+    ensemble_config: EnsembleConfig | None = None,
+    config: TrainConfig | None = None,
+    on_cycle: Callable[[int, dict[str, float]], None] | None = None,
+) -> SessionResult:
+    """One training session; the same seed gives the same weights on the same machine."""
+    env_config = env_config or EnvConfig()
+    ensemble_config = ensemble_config or EnsembleConfig()
+    config = config or TrainConfig()
+    seq = np.random.SeedSequence(seed)
+    init_seed, dropout_seed, data_seed, env_seed = (int(s.generate_state(1)[0]) for s in seq.spawn(4))
+    ensemble = LSTMEnsemble(ensemble_config, generator=torch.Generator().manual_seed(init_seed))
+    ensemble.eval()
+    generator = torch.Generator().manual_seed(dropout_seed)
+    rng = np.random.default_rng(data_seed)
+    optimizer = torch.optim.Adam(ensemble.parameters(), lr=config.learning_rate)
+    experience = ExperienceSet(ensemble_config)
+    agent = EnsembleAgent(
+        ensemble, config.weights(config.schedule(0)), config.episodes_per_cycle,
+        robot_speed=env_config.robot_speed, dt=env_config.dt, generator=generator,
+    )  # fmt: skip
+    result = SessionResult(ensemble)
+    for cycle in range(config.num_cycles):
+        lambda_var = config.schedule(cycle)
+        agent.weights = config.weights(lambda_var)
+        batch = rollout(agent, env_config, config.episodes_per_cycle, seed=env_seed + cycle * config.episodes_per_cycle)
+        experience.add(batch)
+        loss = train_members(ensemble, optimizer, experience, config, rng, generator)
+        metrics = {
+            **batch.metrics(),
+            "loss": loss,
+            "lambda_var": lambda_var,
+            "experience_steps": float(len(experience)),
+        }
+        result.cycles.append(metrics)
+        if on_cycle is not None:
+            on_cycle(cycle, metrics)
+    return result
