@@ -51,6 +51,7 @@ format: $(STAMP) ## Format the code with ruff
 
 bench: $(STAMP) ## Run the speed benchmarks (figures in results/benchmarks/)
 	$(BIN)/python benchmarks/env_throughput.py
+	$(BIN)/python benchmarks/mpc_latency.py
 
 clean: ## Remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -1,0 +1,114 @@
+"""MPC decision latency: N = 5 x 20 MC-dropout samples x 11 primitives, one thread.
+
+Prints the figures and writes results/benchmarks/mpc_latency.json: ``median_ms`` and
+``p95_ms`` of one decision (one episode, the paper's ensemble, history length 4,
+cost and argmin included); ``naive_median_ms``, the same decision made by a Python
+loop over the 100 forward passes of per-member ``nn.LSTM`` modules with dropout;
+``speedup`` (naive / ours); and ``batched_decisions_per_s`` with 64 episodes
+decided in one call. Targets: median <= 1.0 ms, speedup >= 20, >= 20,000 decisions/s.
+The window has a fixed length, so a decision costs the same at every step of an episode.
+
+    python benchmarks/mpc_latency.py [--decisions 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common  # noqa: E402, I001  (one-thread environment before torch loads)
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+import torch.nn.functional as F  # noqa: E402
+
+from safenav.agent import EnsembleAgent  # noqa: E402
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble  # noqa: E402
+from safenav.mpc import CostWeights, time_to_goal  # noqa: E402
+
+BATCH = 64
+
+
+def naive_decision(lstms, heads, cfg: EnsembleConfig, history: torch.Tensor, obs: torch.Tensor, weights: CostWeights):
+    """The reference: 100 separate nn.LSTM forward passes with dropout, then the MPC cost."""
+    p = cfg.num_primitives
+    last = torch.cat([obs.expand(p, -1), torch.eye(p)], dim=1)  # (P, in)
+    seqs = torch.cat([history.expand(p, -1, -1), last[:, None]], dim=1)  # (P, T, in)
+    probs = []
+    for lstm, head in zip(lstms, heads, strict=True):
+        for _ in range(cfg.num_dropout_samples):
+            x = F.dropout(seqs, p=1 - cfg.keep_prob, training=True)
+            out, _ = lstm(x)
+            h = F.dropout(out[:, -1], p=1 - cfg.keep_prob, training=True)
+            probs.append(torch.sigmoid(head(h))[:, 0])
+    samples = torch.stack(probs)  # (N, P)
+    cost = weights.lambda_var * samples.var(0) + weights.lambda_coll * samples.mean(0)
+    cost = cost.double().numpy() + weights.lambda_goal * time_to_goal(obs.numpy(), 1.0, 0.1)[0]
+    return int(np.argmin(cost))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--decisions", type=int, default=300)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cfg = EnsembleConfig()
+    ensemble = LSTMEnsemble(cfg, generator=torch.Generator().manual_seed(0))
+    weights = CostWeights(200.0)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(args.decisions, 1, cfg.obs_dim)).astype(np.float32)
+    agent = EnsembleAgent(ensemble, weights, 1, generator=torch.Generator().manual_seed(0))
+    for t in range(cfg.history_length):  # a full window of history
+        agent.record(obs[t], np.array([t % cfg.num_primitives]))
+    ours = []
+    for o in obs:
+        start = time.perf_counter()
+        agent.act(o)
+        ours.append((time.perf_counter() - start) * 1e3)
+    lstms, heads = zip(*(ensemble.member_as_lstm(m) for m in range(cfg.num_members)), strict=True)
+    history = agent.history[0:1]
+    naive = []
+    with torch.no_grad():
+        for o in obs[: max(20, args.decisions // 10)]:
+            start = time.perf_counter()
+            naive_decision(lstms, heads, cfg, history, torch.as_tensor(o), weights)
+            naive.append((time.perf_counter() - start) * 1e3)
+    batch_agent = EnsembleAgent(ensemble, weights, BATCH, generator=torch.Generator().manual_seed(1))
+    batch_obs = rng.normal(size=(BATCH, cfg.obs_dim)).astype(np.float32)
+    for _ in range(cfg.history_length):
+        batch_agent.record(batch_obs, rng.integers(0, cfg.num_primitives, BATCH))
+    batch_agent.act(batch_obs)
+    batched = []
+    for _ in range(max(5, args.decisions // 30)):
+        start = time.perf_counter()
+        batch_agent.act(batch_obs)
+        batched.append(BATCH / (time.perf_counter() - start))
+    figures = {
+        "median_ms": _common.median(ours),
+        "p95_ms": float(np.percentile(ours, 95)),
+        "naive_median_ms": _common.median(naive),
+        "speedup": _common.median(naive) / _common.median(ours),
+        "batched_decisions_per_s": _common.median(batched),
+        "batch": BATCH,
+        "samples": cfg.num_members * cfg.num_dropout_samples,
+        "primitives": cfg.num_primitives,
+        "history_length": cfg.history_length,
+        "threads": 1,
+        "targets": {"median_ms": 1.0, "speedup": 20.0, "batched_decisions_per_s": 20_000},
+        "machine": _common.machine(),
+    }
+    path = _common.write("mpc_latency", figures)
+    print(f"one decision: median {figures['median_ms']:.3f} ms, p95 {figures['p95_ms']:.3f} ms (target <= 1.0 ms)")
+    print(
+        f"naive loop of 100 nn.LSTM passes: median {figures['naive_median_ms']:.2f} ms -> speedup {figures['speedup']:.1f}x (target >= 20)"
+    )
+    print(
+        f"batched ({BATCH} episodes per call): {figures['batched_decisions_per_s']:,.0f} decisions/s (target >= 20,000)"
+    )
+    print(f"written to {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,71 @@
+"""Does a training session learn? Untrained vs trained agent on the training distribution.
+
+    python -m pipelines.learning_check --cycles 20 --episodes 128 --lambda-start -500 --out results/learning_check.json
+
+Trains one session, then evaluates the untrained and the trained ensemble (lambda_v
+at the schedule's end) on ``--eval-episodes`` clean episodes and the trained one on
+noisy observations. A stop-gap until the Hydra pipeline tracks such runs in MLflow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from safenav.agent import EnsembleAgent
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble
+from safenav.novelty import NOVEL_CONDITIONS
+from safenav.sim import EnvConfig
+from safenav.training import TrainConfig, rollout, train_session
+
+
+def evaluate(ensemble, config: TrainConfig, env: EnvConfig, episodes: int, seed: int, condition: str) -> dict:
+    agent = EnsembleAgent(ensemble, config.weights(config.lambda_var_end), episodes,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    return rollout(agent, env, episodes, seed=10**6 + seed, corruption=NOVEL_CONDITIONS[condition]).metrics()
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cycles", type=int, default=20)
+    parser.add_argument("--episodes", type=int, default=128, help="episodes per training cycle")
+    parser.add_argument("--train-steps", type=int, default=200)
+    parser.add_argument("--lambda-start", type=float, default=-50000.0)
+    parser.add_argument("--label", default="horizon", choices=["horizon", "episode"])
+    parser.add_argument("--eval-episodes", type=int, default=200)
+    parser.add_argument("--out", type=Path, default=Path("results/learning_check.json"))
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    env = EnvConfig()
+    config = TrainConfig(num_cycles=args.cycles, episodes_per_cycle=args.episodes, train_steps_per_cycle=args.train_steps,
+                         lambda_var_start=args.lambda_start, label=args.label)  # fmt: skip
+    untrained = LSTMEnsemble(EnsembleConfig(), generator=torch.Generator().manual_seed(args.seed))
+    report = {"args": {k: str(v) for k, v in vars(args).items()}, "train_config": asdict(config)}
+    report["untrained_clean"] = evaluate(untrained, config, env, args.eval_episodes, args.seed, "train")
+
+    def log(cycle, metrics):
+        print(f"cycle {cycle:3d} " + " ".join(f"{k}={v:.4g}" for k, v in metrics.items()), flush=True)
+
+    session = train_session(args.seed, env, EnsembleConfig(), config, on_cycle=log)
+    report["cycles"] = session.cycles
+    for condition in ("train", "noise"):
+        report[f"trained_{condition}"] = evaluate(
+            session.ensemble, config, env, args.eval_episodes, args.seed, condition
+        )
+    report["wall_time_s"] = time.perf_counter() - start
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    for key in ("untrained_clean", "trained_train", "trained_noise"):
+        print(key, json.dumps(report[key]))
+    return report
+
+
+if __name__ == "__main__":
+    main()
