@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -37,6 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from safenav._config import build
 from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
@@ -97,14 +98,7 @@ class EnsembleConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> EnsembleConfig:
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ValueError(f"unknown ensemble setting(s) {unknown}; valid: {sorted(names)}")
-        values = dict(values)
-        if "dropout_sites" in values:
-            values["dropout_sites"] = tuple(values["dropout_sites"])
-        return cls(**values)
+        return build(cls, values, "ensemble setting")
 
 
 def sample_mean(samples: torch.Tensor) -> torch.Tensor:

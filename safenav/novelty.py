@@ -32,13 +32,14 @@ the (noisy) values, then masks overwrite their fields.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorObservationWrapper
 
+from safenav._config import build
 from safenav.sim import OBS_FIELDS
 
 __all__ = [
@@ -86,11 +87,7 @@ class ObservationCorruption:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> ObservationCorruption:
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ValueError(f"unknown observation-corruption field(s) {unknown}; valid: {sorted(names)}")
-        return cls(**values)
+        return build(cls, values, "observation-corruption field")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -24,13 +24,14 @@ Physics of one step (``dt`` seconds), in this order:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 from safenav import state as S
+from safenav._config import build
 from safenav.pedestrians import PedestrianPolicy, make_pedestrian_policy
 from safenav.primitives import NUM_PRIMITIVES, PRIMITIVE_COS, PRIMITIVE_SIN
 from safenav.state import BatchState
@@ -128,11 +129,7 @@ class EnvConfig:
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:
         """Build from keyword arguments, naming the valid ones if one is unknown."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(kwargs) - names)
-        if unknown:
-            raise ValueError(f"unknown environment argument(s) {unknown}; valid: {sorted(names)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()})
+        return build(cls, kwargs, "environment argument")
 
 
 # Per-episode quantities, the keys of an episode dict and of reset(options=...).

@@ -1,0 +1,22 @@
+"""Building the library's frozen config dataclasses from plain dicts (e.g. composed configuration)."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def check_keys(cls: type, values: dict[str, Any], what: str) -> None:
+    """ValueError naming unknown keys and the valid ones, before anything is built."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"unknown {what}(s) {unknown}; valid: {sorted(names)}")
+
+
+def build(cls: type[T], values: dict[str, Any], what: str) -> T:
+    """``cls(**values)`` after :func:`check_keys`; lists become tuples (config files give lists)."""
+    check_keys(cls, values, what)
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
