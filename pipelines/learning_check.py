@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from safenav.agent import EnsembleAgent
-from safenav.ensemble import EnsembleConfig, LSTMEnsemble
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble, save_ensemble
 from safenav.novelty import NOVEL_CONDITIONS
 from safenav.sim import EnvConfig
 from safenav.training import TrainConfig, rollout, train_session
@@ -37,7 +37,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--episodes", type=int, default=128, help="episodes per training cycle")
     parser.add_argument("--train-steps", type=int, default=200)
     parser.add_argument("--lambda-start", type=float, default=-50000.0)
+    parser.add_argument("--lambda-end", type=float, default=200.0)
+    parser.add_argument("--class-balance", action="store_true", help="weight positives by neg/pos")
     parser.add_argument("--label", default="horizon", choices=["horizon", "episode"])
+    parser.add_argument("--save", type=Path, default=None, help="write the trained ensemble here")
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--out", type=Path, default=Path("results/learning_check.json"))
     args = parser.parse_args(argv)
@@ -45,7 +48,8 @@ def main(argv: list[str] | None = None) -> dict:
     start = time.perf_counter()
     env = EnvConfig()
     config = TrainConfig(num_cycles=args.cycles, episodes_per_cycle=args.episodes, train_steps_per_cycle=args.train_steps,
-                         lambda_var_start=args.lambda_start, label=args.label)  # fmt: skip
+                         lambda_var_start=args.lambda_start, lambda_var_end=args.lambda_end, label=args.label,
+                         class_balance=args.class_balance)  # fmt: skip
     untrained = LSTMEnsemble(EnsembleConfig(), generator=torch.Generator().manual_seed(args.seed))
     report = {"args": {k: str(v) for k, v in vars(args).items()}, "train_config": asdict(config)}
     report["untrained_clean"] = evaluate(untrained, config, env, args.eval_episodes, args.seed, "train")
@@ -55,6 +59,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     session = train_session(args.seed, env, EnsembleConfig(), config, on_cycle=log)
     report["cycles"] = session.cycles
+    if args.save is not None:
+        save_ensemble(session.ensemble, args.save)
     for condition in ("train", "noise"):
         report[f"trained_{condition}"] = evaluate(
             session.ensemble, config, env, args.eval_episodes, args.seed, condition

@@ -234,44 +234,49 @@ class LSTMEnsemble(nn.Module):
             raise ValueError(
                 f"history_valid must have shape ({b}, {cfg.history_length}), got {tuple(history_valid.shape)}"
             )
-        m, s, p = cfg.num_members, cfg.num_dropout_samples, cfg.num_primitives
-        rows = s * b  # row = (sample, episode)
-        masks = self.draw_masks(rows, generator, enabled=dropout)
-        hist = history.unsqueeze(0).expand(s, -1, -1, -1).reshape(1, rows, cfg.history_length, -1).expand(m, -1, -1, -1)
-        valid = history_valid.unsqueeze(0).expand(s, -1, -1).reshape(1, rows, -1).expand(m, -1, -1)
-        h, c = self._run_history(hist, valid, masks)  # (M, rows, H)
+        m, s, p, hid = cfg.num_members, cfg.num_dropout_samples, cfg.num_primitives, cfg.hidden_size
+        masks = self.draw_masks(s * b, generator, enabled=dropout)
+        mask_in, mask_out = masks["input"], masks["output"]
+        # Without input or recurrent masks every dropout sample of a member runs the same
+        # LSTM: run it once per episode and let the output masks make the samples.
+        shared = mask_in is None and masks["recurrent"] is None
+        reps = 1 if shared else s
+        rows = reps * b  # row = (sample, episode)
+        hist = history.unsqueeze(0).expand(reps, -1, -1, -1).reshape(1, rows, cfg.history_length, -1)
+        valid = history_valid.unsqueeze(0).expand(reps, -1, -1).reshape(1, rows, -1)
+        h, c = self._run_history(hist.expand(m, -1, -1, -1), valid.expand(m, -1, -1), masks)  # (M, rows, H)
         # Last step: the observation part of the gates is shared by all primitives; the
         # one-hot primitive adds one row of weight_ih (times its input-mask entry).
-        x_obs = obs.unsqueeze(0).expand(s, -1, -1).reshape(1, rows, -1).expand(m, -1, -1)
+        x_obs = obs.unsqueeze(0).expand(reps, -1, -1).reshape(1, rows, -1).expand(m, -1, -1)
         w_obs, w_prim = self.weight_ih[:, : cfg.obs_dim], self.weight_ih[:, cfg.obs_dim :]  # (M, obs, 4H), (M, P, 4H)
-        mask_in = masks["input"]
         if mask_in is not None:
             x_obs = x_obs * mask_in[..., : cfg.obs_dim]
         h_in = h if masks["recurrent"] is None else h * masks["recurrent"]
         base = torch.baddbmm(self.bias, x_obs, w_obs) + torch.bmm(h_in, self.weight_hh)  # (M, rows, 4H)
-        hid = cfg.hidden_size
         # Gate-major layout (M, rows, 4, P, H): each gate's block is contiguous over (P, H),
-        # which keeps the element-wise work on the large last-step tensor cache-friendly.
+        # and chunks of rows keep the large last-step tensors within the cache.
         w_prim = w_prim.reshape(m, p, 4, hid).transpose(1, 2)  # (M, 4, P, H)
         base = base.reshape(m, rows, 4, 1, hid)
-        mask_out = masks["output"]
-        logits = torch.empty(m, rows, p)
+        h_last = torch.empty(m, rows, p, hid)
         for start in range(0, rows, _ROW_CHUNK):
             sl = slice(start, start + _ROW_CHUNK)
-            if mask_in is not None:
-                prim = mask_in[:, sl, None, cfg.obs_dim :, None] * w_prim[:, None]  # (M, rows, 4, P, H)
-            else:
-                prim = w_prim[:, None]
-            gates = base[:, sl] + prim
+            prim = w_prim[:, None] if mask_in is None else mask_in[:, sl, None, cfg.obs_dim :, None] * w_prim[:, None]
+            gates = base[:, sl] + prim  # (M, chunk, 4, P, H)
             c_new = torch.sigmoid(gates[:, :, 1]) * c[:, sl, None, :] + torch.sigmoid(gates[:, :, 0]) * torch.tanh(
                 gates[:, :, 2]
             )
-            h_last = torch.sigmoid(gates[:, :, 3]) * torch.tanh(c_new)  # (M, chunk, P, H)
+            h_last[:, sl] = torch.sigmoid(gates[:, :, 3]) * torch.tanh(c_new)
+        if shared:
+            weighted = h_last * self.head_weight[:, None, None, :, 0]  # (M, B, P, H)
+            if mask_out is None:
+                logits = weighted.sum(-1)[:, None].expand(m, s, b, p)
+            else:
+                logits = torch.einsum("mbph,msbh->msbp", weighted, mask_out.reshape(m, s, b, hid))
+            logits = logits + self.head_bias.reshape(m, 1, 1, 1)
+        else:
             if mask_out is not None:
-                h_last = h_last * mask_out[:, sl, None, :]
-            chunk = h_last.shape[1]
-            out = torch.baddbmm(self.head_bias, h_last.reshape(m, chunk * p, hid), self.head_weight)
-            logits[:, sl] = out.reshape(m, chunk, p)
+                h_last = h_last * mask_out[:, :, None, :]
+            logits = torch.baddbmm(self.head_bias, h_last.reshape(m, rows * p, hid), self.head_weight)
         return torch.sigmoid(logits).reshape(m, s, b, p)
 
     def _check_inputs(self, inputs: torch.Tensor, valid: torch.Tensor) -> None:

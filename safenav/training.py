@@ -13,8 +13,12 @@ Choices the paper leaves open (documented here, configurable in TrainConfig):
 - **Training.** Members continue from their current weights each cycle; Adam,
   ``train_steps_per_cycle`` minibatches of ``batch_size`` windows drawn from each
   member's own bootstrap sample; binary cross-entropy on the logits with dropout
-  on. With ``class_balance`` the positive class is weighted by negatives /
-  positives of the member's sample (capped at 100), since collisions are rare.
+  on. ``class_balance`` (off by default) weights the positive class by negatives /
+  positives of the member's sample (capped at 100). Measured (12 cycles x 128
+  episodes, seed 0): it inflates the predicted probabilities so that the
+  collision term separates the primitives by 0.66-0.76 of cost against 0.14 for
+  the goal term, and the agent loiters (0 % goals by cycle 4); unweighted, the
+  same session reached the goal in 100 % of episodes from cycle 5 on.
 - **Bootstrap.** Over steps (windows), with replacement, as many as the set holds.
 """
 
@@ -56,7 +60,7 @@ class TrainConfig:
     lambda_var_cycles: int | None = None
     lambda_coll: float = 25.0
     lambda_goal: float = 2.0
-    class_balance: bool = True
+    class_balance: bool = False
 
     def __post_init__(self) -> None:
         for name in ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle", "batch_size", "label_horizon"):
@@ -88,6 +92,8 @@ class EpisodeBatch:
     actions: np.ndarray  # (steps,) int64
     episode: np.ndarray  # (steps,) int64, episode index within the batch
     var_sum: np.ndarray  # (steps,) float64, sum over primitives of Var(P_coll) at the decision
+    #: (steps, 3): spread (max - min over primitives) of the variance, collision and goal cost terms
+    term_spread: np.ndarray
     collision: np.ndarray  # (episodes,) bool
     goal: np.ndarray  # (episodes,) bool
     timeout: np.ndarray  # (episodes,) bool
@@ -107,6 +113,10 @@ class EpisodeBatch:
             "timeout_rate": float(self.timeout.mean()),
             "time_to_goal": float(goal_time.mean()) if len(goal_time) else float("nan"),
             "uncertainty_sum_var": float(self.var_sum.mean()) if len(self.var_sum) else float("nan"),
+            # How strongly each cost term separates the primitives, on average over decisions.
+            "spread_var_term": float(self.term_spread[:, 0].mean()) if len(self.var_sum) else float("nan"),
+            "spread_coll_term": float(self.term_spread[:, 1].mean()) if len(self.var_sum) else float("nan"),
+            "spread_goal_term": float(self.term_spread[:, 2].mean()) if len(self.var_sum) else float("nan"),
             "episodes": float(self.num_episodes),
         }
 
@@ -127,7 +137,8 @@ def rollout(
     active = np.ones(num_episodes, dtype=bool)
     outcome = np.zeros((3, num_episodes), dtype=bool)
     length = np.zeros(num_episodes, dtype=np.int64)
-    log_obs, log_act, log_ep, log_var = [], [], [], []
+    log_obs, log_act, log_ep, log_var, log_spread = [], [], [], [], []
+    w = agent.weights
     actions = np.zeros(num_episodes, dtype=np.int64)
     while active.any():
         rows = np.flatnonzero(active)
@@ -137,6 +148,8 @@ def rollout(
         log_act.append(chosen)
         log_ep.append(rows)
         log_var.append(diag["var"].sum(axis=1))
+        terms = np.stack([w.lambda_var * diag["var"], w.lambda_coll * diag["mean"], w.lambda_goal * diag["t_goal"]])
+        log_spread.append((terms.max(axis=2) - terms.min(axis=2)).T)
         actions[:] = 0
         actions[rows] = chosen
         obs, _, terminated, truncated, info = env.step(actions)
@@ -152,6 +165,7 @@ def rollout(
         actions=np.concatenate(log_act).astype(np.int64)[order],
         episode=np.concatenate(log_ep)[order],
         var_sum=np.concatenate(log_var)[order],
+        term_spread=np.concatenate(log_spread)[order],
         collision=outcome[0],
         goal=outcome[1],
         timeout=outcome[2],

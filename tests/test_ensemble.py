@@ -177,3 +177,21 @@ def test_wrong_observation_size():
         ens.primitive_samples(hist, valid, torch.zeros(2, 6))
     with pytest.raises(ValueError, match="history must have shape"):
         ens.primitive_samples(hist[:, :2], valid, torch.zeros(2, 7))
+
+
+@torch.no_grad()
+def test_output_only_dropout_shares_the_lstm_across_samples():
+    cfg = EnsembleConfig(num_members=2, num_dropout_samples=4, dropout_sites=("output",))
+    ens = make(cfg)
+    hist, valid, obs = random_history(cfg, 3)
+    samples = ens.primitive_samples(hist, valid, obs, generator=torch.Generator().manual_seed(9))
+    mask = ens.draw_masks(4 * 3, torch.Generator().manual_seed(9))["output"]  # the same draw
+    for m in range(2):
+        lstm, head = ens.member_as_lstm(m)
+        for b in range(3):
+            for u in (0, 5, 10):
+                last = torch.cat([obs[b], torch.nn.functional.one_hot(torch.tensor(u), cfg.num_primitives).float()])
+                out, _ = lstm(torch.cat([hist[b][valid[b]], last[None]])[None])
+                for s in range(4):
+                    expected = torch.sigmoid(head(out[0, -1] * mask[m, s * 3 + b]))[0]
+                    torch.testing.assert_close(samples[m, s, b, u], expected, atol=1e-6, rtol=0)
