@@ -8,7 +8,7 @@ loop over the 100 forward passes of per-member ``nn.LSTM`` modules with dropout;
 decided in one call. Targets: median <= 1.0 ms, speedup >= 20, >= 20,000 decisions/s.
 The window has a fixed length, so a decision costs the same at every step of an episode.
 
-    python benchmarks/mpc_latency.py [--decisions 300]
+    python benchmarks/mpc_latency.py [--decisions 1500]
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def naive_decision(lstms, heads, cfg: EnsembleConfig, history: torch.Tensor, obs
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--decisions", type=int, default=300)
+    parser.add_argument("--decisions", type=int, default=1500)
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = EnsembleConfig()
@@ -62,35 +62,50 @@ def main() -> None:
     agent = EnsembleAgent(ensemble, weights, 1, generator=torch.Generator().manual_seed(0))
     for t in range(cfg.history_length):  # a full window of history
         agent.record(obs[t], np.array([t % cfg.num_primitives]))
-    ours = []
-    for o in obs:
-        start = time.perf_counter()
-        agent.act(o)
-        ours.append((time.perf_counter() - start) * 1e3)
     lstms, heads = zip(*(ensemble.member_as_lstm(m) for m in range(cfg.num_members)), strict=True)
     history = agent.history[0:1]
-    naive = []
+    # Interleave the two in rounds so that machine noise hits both alike.
+    ours, naive = [], []
+    rounds = max(5, args.decisions // 50)
     with torch.no_grad():
-        for o in obs[: max(20, args.decisions // 10)]:
-            start = time.perf_counter()
-            naive_decision(lstms, heads, cfg, history, torch.as_tensor(o), weights)
-            naive.append((time.perf_counter() - start) * 1e3)
-    batch_agent = EnsembleAgent(ensemble, weights, BATCH, generator=torch.Generator().manual_seed(1))
+        for r in range(rounds):
+            for o in obs[r * 50 % len(obs) :][:50]:
+                start = time.perf_counter()
+                agent.act(o)
+                ours.append((time.perf_counter() - start) * 1e3)
+            for o in obs[:3]:
+                start = time.perf_counter()
+                naive_decision(lstms, heads, cfg, history, torch.as_tensor(o), weights)
+                naive.append((time.perf_counter() - start) * 1e3)
     batch_obs = rng.normal(size=(BATCH, cfg.obs_dim)).astype(np.float32)
-    for _ in range(cfg.history_length):
-        batch_agent.record(batch_obs, rng.integers(0, cfg.num_primitives, BATCH))
-    batch_agent.act(batch_obs)
-    batched = []
-    for _ in range(max(5, args.decisions // 30)):
-        start = time.perf_counter()
+    batch_actions = [rng.integers(0, cfg.num_primitives, BATCH) for _ in range(cfg.history_length)]
+
+    def batched_rate(model: LSTMEnsemble) -> list[float]:
+        batch_agent = EnsembleAgent(model, weights, BATCH, generator=torch.Generator().manual_seed(1))
+        for actions in batch_actions:
+            batch_agent.record(batch_obs, actions)
         batch_agent.act(batch_obs)
-        batched.append(BATCH / (time.perf_counter() - start))
+        rates = []
+        for _ in range(max(5, args.decisions // 30)):
+            start = time.perf_counter()
+            batch_agent.act(batch_obs)
+            rates.append(BATCH / (time.perf_counter() - start))
+        return rates
+
+    batched = batched_rate(ensemble)
+    # The same weights with dropout on the output only: each member's LSTM then runs
+    # once per episode and the 20 output masks make the samples.
+    output_only = LSTMEnsemble(EnsembleConfig(dropout_sites=("output",)))
+    output_only.load_state_dict(ensemble.state_dict())
+    batched_output_only = batched_rate(output_only)
     figures = {
         "median_ms": _common.median(ours),
         "p95_ms": float(np.percentile(ours, 95)),
         "naive_median_ms": _common.median(naive),
         "speedup": _common.median(naive) / _common.median(ours),
         "batched_decisions_per_s": _common.median(batched),
+        "batched_decisions_per_s_output_only": _common.median(batched_output_only),
+        "dropout_sites": list(cfg.dropout_sites),
         "batch": BATCH,
         "samples": cfg.num_members * cfg.num_dropout_samples,
         "primitives": cfg.num_primitives,
@@ -107,6 +122,7 @@ def main() -> None:
     print(
         f"batched ({BATCH} episodes per call): {figures['batched_decisions_per_s']:,.0f} decisions/s (target >= 20,000)"
     )
+    print(f"  with dropout on the output only: {figures['batched_decisions_per_s_output_only']:,.0f} decisions/s")
     print(f"written to {path}")
 
 

@@ -57,7 +57,7 @@ class EnsembleAgent:
 
     def _samples(self, obs: np.ndarray) -> torch.Tensor:
         rows = self._rows
-        with torch.no_grad():
+        with torch.inference_mode():
             return self.ensemble.primitive_samples(
                 self.history[rows], self.valid[rows], torch.as_tensor(obs, dtype=torch.float32),
                 generator=self.generator, dropout=self.dropout,

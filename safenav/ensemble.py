@@ -10,7 +10,9 @@ Layout and conventions:
 
 - Member weights are stacked, ``(members, in, 4H)``, and applied with
   ``torch.bmm``: one forward evaluates every member, dropout sample, episode and
-  primitive together. Gate order is ``nn.LSTM``'s (input, forget, cell, output).
+  primitive together. Gates are stored in the order (input, forget, output, cell)
+  so that the three sigmoid gates are one contiguous block (``nn.LSTM`` uses
+  input, forget, cell, output; :meth:`LSTMEnsemble.member_as_lstm` converts).
 - Each step's input is the observation and the one-hot action taken; at the last
   step the action is the candidate primitive.
 - A window holds ``history_length`` past steps and the current one, left-padded;
@@ -48,6 +50,7 @@ __all__ = [
     "bootstrap_indices",
     "load_ensemble",
     "sample_mean",
+    "sample_mean_and_variance",
     "sample_variance",
     "save_ensemble",
 ]
@@ -106,6 +109,15 @@ def sample_mean(samples: torch.Tensor) -> torch.Tensor:
     return samples.mean(dim=(0, 1))
 
 
+def sample_mean_and_variance(samples: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Both reductions of :func:`sample_mean` and :func:`sample_variance` in one pass."""
+    flat = samples.reshape(-1, *samples.shape[2:])  # (N, B, P)
+    if flat.shape[0] < 2:
+        return flat.mean(dim=0), torch.zeros_like(flat[0])
+    var, mean = torch.var_mean(flat, dim=0, unbiased=True)
+    return mean, var
+
+
 def sample_variance(samples: torch.Tensor) -> torch.Tensor:
     """Unbiased sample variance over the N passes: ``(M, S, B, P) -> (B, P)`` (zero when N = 1)."""
     flat = samples.reshape(-1, *samples.shape[2:])  # (N, B, P)
@@ -145,36 +157,42 @@ class LSTMEnsemble(nn.Module):
         """Dropout masks ``(members, rows, width)`` per site, scaled by 1 / keep_prob (ones when disabled)."""
         cfg = self.config
         widths = {"input": cfg.input_size, "recurrent": cfg.hidden_size, "output": cfg.hidden_size}
-        masks = {}
-        for site, width in widths.items():
-            if enabled and site in cfg.dropout_sites and cfg.keep_prob < 1.0:
-                keep = torch.rand(cfg.num_members, rows, width, generator=generator) < cfg.keep_prob
-                masks[site] = keep.to(torch.float32) / cfg.keep_prob
-            else:
-                masks[site] = None
+        active = [site for site in widths if enabled and site in cfg.dropout_sites and cfg.keep_prob < 1.0]
+        masks: dict[str, torch.Tensor | None] = dict.fromkeys(widths)
+        if active:  # one draw for all sites, split into views
+            total = sum(widths[site] for site in active)
+            keep = torch.rand(cfg.num_members, rows, total, generator=generator) < cfg.keep_prob
+            scaled = keep.to(torch.float32).mul_(1.0 / cfg.keep_prob)
+            for site, part in zip(active, scaled.split([widths[site] for site in active], dim=-1), strict=True):
+                masks[site] = part
         return masks
 
     # -- the recurrence --------------------------------------------------------------------------
     def _cell(self, gates: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        i, f, g, o = gates.chunk(4, dim=-1)
-        c_new = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        return torch.sigmoid(o) * torch.tanh(c_new), c_new
+        hid = self.config.hidden_size
+        i, f, o = torch.sigmoid(gates[..., : 3 * hid]).chunk(3, dim=-1)
+        c_new = f * c + i * torch.tanh(gates[..., 3 * hid :])
+        return o * torch.tanh(c_new), c_new
 
     def _run_history(self, inputs: torch.Tensor, valid: torch.Tensor, masks: dict) -> tuple[torch.Tensor, torch.Tensor]:
         """LSTM state after the history steps: inputs ``(M, R, T, in)``, valid ``(M, R, T)`` -> h, c ``(M, R, H)``."""
-        m, r, t, _ = inputs.shape
+        m, r, t, d = inputs.shape
         h = inputs.new_zeros(m, r, self.config.hidden_size)
         c = torch.zeros_like(h)
+        if t == 0:
+            return h, c
+        # The input projections of all steps in one product (the input mask is the same at every step).
+        x = inputs if masks["input"] is None else inputs * masks["input"][:, :, None, :]
+        projected = torch.baddbmm(self.bias, x.reshape(m, r * t, d), self.weight_ih).reshape(m, r, t, -1)
+        padded = not bool(valid.all())
         for step in range(t):
-            x = inputs[:, :, step]
-            if masks["input"] is not None:
-                x = x * masks["input"]
             h_in = h if masks["recurrent"] is None else h * masks["recurrent"]
-            gates = torch.baddbmm(self.bias, x, self.weight_ih) + torch.bmm(h_in, self.weight_hh)
-            h_new, c_new = self._cell(gates, c)
-            keep = valid[:, :, step, None]
-            h = torch.where(keep, h_new, h)  # padded steps leave the state untouched
-            c = torch.where(keep, c_new, c)
+            h_new, c_new = self._cell(torch.baddbmm(projected[:, :, step], h_in, self.weight_hh), c)
+            if padded:
+                keep = valid[:, :, step, None]
+                h_new = torch.where(keep, h_new, h)  # padded steps leave the state untouched
+                c_new = torch.where(keep, c_new, c)
+            h, c = h_new, c_new
         return h, c
 
     def _head(self, h: torch.Tensor, masks: dict) -> torch.Tensor:
@@ -262,10 +280,9 @@ class LSTMEnsemble(nn.Module):
             sl = slice(start, start + _ROW_CHUNK)
             prim = w_prim[:, None] if mask_in is None else mask_in[:, sl, None, cfg.obs_dim :, None] * w_prim[:, None]
             gates = base[:, sl] + prim  # (M, chunk, 4, P, H)
-            c_new = torch.sigmoid(gates[:, :, 1]) * c[:, sl, None, :] + torch.sigmoid(gates[:, :, 0]) * torch.tanh(
-                gates[:, :, 2]
-            )
-            h_last[:, sl] = torch.sigmoid(gates[:, :, 3]) * torch.tanh(c_new)
+            sig = torch.sigmoid(gates[:, :, :3])  # input, forget, output gates
+            c_new = sig[:, :, 1] * c[:, sl, None, :] + sig[:, :, 0] * torch.tanh(gates[:, :, 3])
+            h_last[:, sl] = sig[:, :, 2] * torch.tanh(c_new)
         if shared:
             weighted = h_last * self.head_weight[:, None, None, :, 0]  # (M, B, P, H)
             if mask_out is None:
@@ -294,10 +311,13 @@ class LSTMEnsemble(nn.Module):
         cfg = self.config
         lstm = nn.LSTM(cfg.input_size, cfg.hidden_size, batch_first=True)
         head = nn.Linear(cfg.hidden_size, 1)
+        h = cfg.hidden_size
+        # Our gate blocks (i, f, o, g) into nn.LSTM's (i, f, g, o).
+        order = torch.cat([torch.arange(0, 2 * h), torch.arange(3 * h, 4 * h), torch.arange(2 * h, 3 * h)])
         with torch.no_grad():
-            lstm.weight_ih_l0.copy_(self.weight_ih[member].T)
-            lstm.weight_hh_l0.copy_(self.weight_hh[member].T)
-            lstm.bias_ih_l0.copy_(self.bias[member, 0])
+            lstm.weight_ih_l0.copy_(self.weight_ih[member][:, order].T)
+            lstm.weight_hh_l0.copy_(self.weight_hh[member][:, order].T)
+            lstm.bias_ih_l0.copy_(self.bias[member, 0, order])
             lstm.bias_hh_l0.zero_()
             head.weight.copy_(self.head_weight[member].T)
             head.bias.copy_(self.head_bias[member, 0])

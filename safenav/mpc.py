@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from safenav.ensemble import sample_mean, sample_variance
+from safenav.ensemble import sample_mean_and_variance
 from safenav.primitives import PRIMITIVE_ANGLES
 from safenav.sim import OBS_FIELDS
 
@@ -92,9 +92,7 @@ class UncertaintyCost:
         self.dt = dt
 
     def __call__(self, obs: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        samples = self.sampler(obs)
-        mean = sample_mean(samples).double().numpy()
-        var = sample_variance(samples).double().numpy()
+        mean, var = (x.double().numpy() for x in sample_mean_and_variance(self.sampler(obs)))
         t_goal = time_to_goal(obs, self.robot_speed, self.dt)
         w = self.weights
         cost = w.lambda_var * var + w.lambda_coll * mean + w.lambda_goal * t_goal

@@ -12,6 +12,7 @@ from safenav.ensemble import (
     bootstrap_indices,
     load_ensemble,
     sample_mean,
+    sample_mean_and_variance,
     sample_variance,
     save_ensemble,
 )
@@ -110,6 +111,9 @@ def test_mean_and_variance_reduce_over_all_passes():
     flat = samples.reshape(100, 3, 11)
     torch.testing.assert_close(sample_mean(samples), flat.mean(0))
     torch.testing.assert_close(sample_variance(samples), flat.var(0, unbiased=True))
+    mean, var = sample_mean_and_variance(samples)
+    torch.testing.assert_close(mean, flat.mean(0))
+    torch.testing.assert_close(var, flat.var(0, unbiased=True))
 
 
 def test_bootstrap_indices_are_seeded_with_replacement():
