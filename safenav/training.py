@@ -237,6 +237,8 @@ def train_members(
     generator: torch.Generator,
 ) -> float:
     """Resample and retrain every member on its own bootstrap sample; return the mean training loss."""
+    if len(experience) == 0:
+        raise ValueError("the experience set is empty: add episodes (ExperienceSet.add) before training")
     inputs, position, _, _ = experience.arrays()
     labels = experience.labels(config.label, config.label_horizon)
     boot = bootstrap_indices(len(labels), ensemble.config.num_members, rng)  # (M, n)

@@ -87,3 +87,12 @@ def test_same_seed_same_weights():
 def test_bad_train_config(values, message):
     with pytest.raises(ValueError, match=message):
         TrainConfig(**values)
+
+
+def test_training_on_empty_experience_is_refused():
+    from safenav.training import train_members
+
+    ens = LSTMEnsemble(SMALL)
+    optimizer = torch.optim.Adam(ens.parameters())
+    with pytest.raises(ValueError, match="experience set is empty"):
+        train_members(ens, optimizer, ExperienceSet(SMALL), TrainConfig(), np.random.default_rng(0), torch.Generator())
