@@ -3,8 +3,8 @@
     python -m pipelines.learning_check --cycles 20 --episodes 128 --lambda-start -500 --out results/learning_check.json
 
 Trains one session, then evaluates the untrained and the trained ensemble (lambda_v
-at the schedule's end) on ``--eval-episodes`` clean episodes and the trained one on
-noisy observations. A stop-gap until the Hydra pipeline tracks such runs in MLflow.
+at the schedule's end) on ``--eval-episodes`` clean episodes, the trained one on
+noisy observations, and the trained one with lambda_v = 0. A stop-gap until the Hydra pipeline tracks such runs in MLflow.
 """
 
 from __future__ import annotations
@@ -24,8 +24,10 @@ from safenav.sim import EnvConfig
 from safenav.training import TrainConfig, rollout, train_session
 
 
-def evaluate(ensemble, config: TrainConfig, env: EnvConfig, episodes: int, seed: int, condition: str) -> dict:
-    agent = EnsembleAgent(ensemble, config.weights(config.lambda_var_end), episodes,
+def evaluate(ensemble, config: TrainConfig, env: EnvConfig, episodes: int, seed: int, condition: str,
+             lambda_var: float | None = None) -> dict:  # fmt: skip
+    lambda_var = config.lambda_var_end if lambda_var is None else lambda_var
+    agent = EnsembleAgent(ensemble, config.weights(lambda_var), episodes,
                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
     return rollout(agent, env, episodes, seed=10**6 + seed, corruption=NOVEL_CONDITIONS[condition]).metrics()
 
@@ -68,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
     report["wall_time_s"] = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")
-    for key in ("untrained_clean", "trained_train", "trained_noise"):
+    for key in ("untrained_clean", "trained_train", "trained_noise", "trained_train_lambda_var_0"):
         print(key, json.dumps(report[key]))
     return report
 

@@ -104,6 +104,21 @@ class EpisodeBatch:
     def num_episodes(self) -> int:
         return len(self.length)
 
+    def episode_table(self) -> dict[str, np.ndarray]:
+        """One row per episode: outcome, length (steps) and mean per-step variance sum."""
+        var_mean = np.bincount(self.episode, weights=self.var_sum, minlength=self.num_episodes) / np.maximum(
+            self.length, 1
+        )
+        return {
+            "episode": np.arange(self.num_episodes),
+            "collision": self.collision,
+            "goal": self.goal,
+            "timeout": self.timeout,
+            "steps": self.length,
+            "time_s": self.length * self.dt,
+            "uncertainty_sum_var": var_mean,
+        }
+
     def metrics(self) -> dict[str, float]:
         """Collision, goal and timeout rates, time to goal (s, successes) and mean per-step variance sum."""
         goal_time = self.length[self.goal] * self.dt

@@ -1,0 +1,5 @@
+# The paper's counts: 50 evaluation episodes per scenario and seed; the full training length.
+num_cycles: 40
+episodes_per_cycle: 256
+train_steps_per_cycle: 300
+eval_episodes: 50

@@ -1,0 +1,17 @@
+# Primary config of every stage and of the sweep. `scenario` is not in the defaults
+# list on purpose: choose one with `+scenario=noise`, or all five with `+scenario=all`.
+defaults:
+  - env: default
+  - pedestrian: rvo
+  - model: aware
+  - mpc: paper
+  - train: default
+  - budget: paper
+  - tracking: local
+  - paths: default
+  - _self_
+
+seed: 0            # training-session seed; sweep several with seed=range(20) or seed=0,3,5
+study: default     # one MLflow experiment per study
+n_jobs: -1         # joblib workers for the sweep (-1: all cores), one torch thread each
+progress: true     # progress bars (false for CI logs)

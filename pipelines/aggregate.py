@@ -1,0 +1,109 @@
+"""Tables and figures from the tracked runs of a study: ``python -m pipelines.aggregate study=NAME``.
+
+Reads every evaluation run of the study's MLflow experiment (one per model, seed
+and scenario), and writes to ``<paths.results>/<study>/``:
+
+- ``runs.csv``: one row per evaluation run (its tags and metrics);
+- ``summary.csv`` and ``summary.md``: per model and scenario, the mean, standard
+  deviation and 95 % confidence interval over seeds of each evaluation metric;
+- ``collisions.png``: collision rate per scenario and model, with 95 % intervals.
+
+The paper's tables and figures (Table 1, the collision and local-minima figures)
+are built from these in the reproduction issue.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+from pipelines.config import ConfigError, compose_config
+
+EXIT_BAD_INPUT = 2
+METRICS = ("collision_rate", "goal_rate", "timeout_rate", "time_to_goal", "uncertainty_sum_var")
+
+
+def load_runs(uri: str, experiment: str):
+    """One row per evaluation run of ``experiment``: model, seed, scenario, run id and eval metrics."""
+    import pandas as pd
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        raise ConfigError(f"no MLflow experiment named {experiment!r} in {uri}; run a sweep with study={experiment}")
+    runs = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate'", max_results=50_000)
+    rows = []
+    for run in runs:
+        row = {
+            "run_id": run.info.run_id,
+            "model": run.data.tags.get("model"),
+            "seed": int(run.data.tags.get("seed", -1)),
+            "scenario": run.data.tags.get("scenario"),
+            "config_hash": run.data.tags.get("config_hash"),
+        }
+        row.update({m: run.data.metrics.get(f"eval/{m}", math.nan) for m in METRICS})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def summarize(runs):
+    """Mean, std, n and 95 % CI half-width (normal approximation) over seeds, per model and scenario."""
+    import pandas as pd
+
+    grouped = runs.groupby(["model", "scenario"])
+    out = []
+    for (model, scenario), group in grouped:
+        row = {"model": model, "scenario": scenario, "seeds": group["seed"].nunique()}
+        for metric in METRICS:
+            values = group[metric].dropna()
+            mean, std = values.mean(), values.std(ddof=1) if len(values) > 1 else math.nan
+            row[f"{metric}_mean"] = mean
+            row[f"{metric}_std"] = std
+            row[f"{metric}_ci95"] = 1.96 * std / math.sqrt(len(values)) if len(values) > 1 else math.nan
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def plot_collisions(runs, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import seaborn as sns
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    sns.barplot(data=runs, x="scenario", y="collision_rate", hue="model", errorbar=("ci", 95), ax=ax)
+    ax.set_xlabel("test scenario")
+    ax.set_ylabel("collision rate (fraction of episodes)")
+    ax.set_title("Collisions per scenario (bars: mean over seeds, 95 % CI)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        cfg = compose_config(args)
+        runs = load_runs(str(cfg.tracking.uri), str(cfg.tracking.experiment))
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if runs.empty:
+        print(f"error: experiment {cfg.tracking.experiment!r} has no evaluation runs yet", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(str(cfg.paths.results)) / str(cfg.study)
+    out.mkdir(parents=True, exist_ok=True)
+    runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
+    summary = summarize(runs)
+    summary.to_csv(out / "summary.csv", index=False)
+    (out / "summary.md").write_text(summary.to_markdown(index=False, floatfmt=".4g") + "\n")
+    plot_collisions(runs, out / "collisions.png")
+    print(f"{len(runs)} evaluation runs -> {out}/summary.csv, summary.md, runs.csv, collisions.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""Composing and checking configuration: where Hydra overrides become library objects.
+
+The library's dataclasses hold the paper's constants once; this module registers
+their defaults as Hydra config-group options (``env/default``, ``pedestrian/*``,
+``scenario/*``, ``model/*``, ``mpc/paper``, ``train/default``) so that ``conf/``
+only adds what is the pipeline's own (budgets, tracking, paths, variants).
+Every job's configuration is composed and turned into library objects before any
+job runs; a bad override raises :class:`ConfigError`, which the entry points print
+as one paragraph and turn into exit code 2.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from hydra import compose, initialize_config_dir
+from hydra.core.config_store import ConfigStore
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig, OmegaConf
+
+from safenav.ensemble import EnsembleConfig
+from safenav.novelty import NOVEL_CONDITIONS, ObservationCorruption
+from safenav.pedestrians import PEDESTRIAN_POLICIES
+from safenav.sim import EnvConfig
+from safenav.training import TrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF_DIR = ROOT / "conf"
+#: Groups and what each option is.
+GROUPS = ("env", "pedestrian", "scenario", "model", "mpc", "train", "budget", "tracking", "paths")
+SCENARIOS = tuple(NOVEL_CONDITIONS)
+_ENV_PEDESTRIAN_FIELDS = ("pedestrian", "pedestrian_kwargs")
+_ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not configurable
+_MPC_FIELDS = ("lambda_coll", "lambda_goal", "lambda_var_start", "lambda_var_end", "lambda_var_cycles")
+_BUDGET_FIELDS = ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle")
+_TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name not in _MPC_FIELDS + _BUDGET_FIELDS)
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot run; the message names the problem and the valid choices."""
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def register_library_defaults() -> None:
+    """Store the library's defaults as config-group options (idempotent)."""
+    cs = ConfigStore.instance()
+    env = {k: _plain(v) for k, v in asdict(EnvConfig()).items() if k not in _ENV_PEDESTRIAN_FIELDS}
+    cs.store(group="env", name="default", node=env)
+    for name, cls in PEDESTRIAN_POLICIES.items():
+        params = inspect.signature(cls.__init__).parameters
+        kwargs = {p.name: p.default for p in params.values() if p.name != "self" and p.default is not p.empty}
+        cs.store(group="pedestrian", name=name, node={"policy": name, "kwargs": kwargs})
+    for name, corruption in NOVEL_CONDITIONS.items():
+        cs.store(group="scenario", name=name, node={"name": name, "corruption": asdict(corruption)})
+    cs.store(group="scenario", name="all", node={"name": "all", "expand": list(SCENARIOS)})
+    ensemble = {k: _plain(v) for k, v in asdict(EnsembleConfig()).items() if k not in _ENSEMBLE_FIXED}
+    for name, aware in (("aware", True), ("unaware", False)):
+        cs.store(group="model", name=name, node={"name": name, "uncertainty_aware": aware, "ensemble": ensemble})
+    train = TrainConfig()
+    mpc = {k: getattr(train, k) for k in _MPC_FIELDS}
+    mpc["eval_lambda_var"] = train.lambda_var_end  # evaluation holds lambda_v at the schedule's end
+    cs.store(group="mpc", name="paper", node=mpc)
+    cs.store(group="train", name="default", node={k: getattr(train, k) for k in _TRAIN_FIELDS})
+
+
+if not OmegaConf.has_resolver("project_root"):
+    OmegaConf.register_new_resolver("project_root", lambda: str(ROOT))
+
+
+def group_options(group: str) -> list[str]:
+    """Every option of a config group: the library's registered ones and conf/<group>/*.yaml."""
+    register_library_defaults()
+    stored = ConfigStore.instance().repo.get(group, {})
+    names = {name.removesuffix(".yaml") for name in stored}
+    folder = CONF_DIR / group
+    if folder.is_dir():
+        names |= {p.stem for p in folder.glob("*.yaml")}
+    return sorted(names)
+
+
+def normalize_overrides(overrides: list[str]) -> list[str]:
+    """Accept ``scenario=X`` as well as ``+scenario=X`` (scenario is not in the defaults list)."""
+    return ["+" + o if o.startswith("scenario=") else o for o in overrides]
+
+
+def compose_config(overrides: list[str]) -> DictConfig:
+    """Compose the primary config with Hydra overrides; ConfigError on anything Hydra rejects."""
+    register_library_defaults()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=normalize_overrides(list(overrides)))
+        OmegaConf.resolve(cfg)
+    except Exception as err:  # noqa: BLE001 - Hydra raises several types; each becomes one message
+        raise ConfigError(_explain_hydra_error(err, overrides)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    return cfg
+
+
+def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
+    text = str(err).strip().splitlines()[0].rstrip(".") if str(err).strip() else type(err).__name__
+    for group in GROUPS:
+        if f"'{group}/" in text or f"group '{group}'" in text or f"In '{group}'" in text:
+            return f"{text}. Valid options for '{group}': {', '.join(group_options(group))}."
+    if "not in struct" in text or "Could not override" in text or "Key '" in text:
+        return (
+            f"{text}. Keys that exist: {', '.join(GROUPS)} (groups, e.g. env.dt=0.2) and seed, study, n_jobs, "
+            "progress; add a new key with '+key=value'. `python -m pipelines.sweep --help` lists them all."
+        )
+    return f"bad overrides {overrides}: {text}"
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """Everything one job needs, as library objects (checked when built)."""
+
+    seed: int
+    model: str
+    uncertainty_aware: bool
+    env: EnvConfig
+    ensemble: EnsembleConfig
+    train: TrainConfig
+    eval_lambda_var: float
+    eval_episodes: int
+    scenario: str | None
+    corruption: ObservationCorruption | None
+
+
+def _int(cfg: DictConfig, key: str, minimum: int) -> int:
+    value = cfg.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def build_job(cfg: DictConfig) -> JobConfig:
+    """Turn one composed config (with at most one scenario) into library objects; ConfigError if invalid."""
+    seed = _int(cfg, "seed", 0)
+    budget = cfg.budget
+    try:
+        env = EnvConfig.from_kwargs(
+            **OmegaConf.to_container(cfg.env),
+            pedestrian=cfg.pedestrian.policy,
+            pedestrian_kwargs=OmegaConf.to_container(cfg.pedestrian.kwargs),
+        )
+        ensemble = EnsembleConfig.from_dict(OmegaConf.to_container(cfg.model.ensemble))
+        aware = bool(cfg.model.uncertainty_aware)
+        mpc = OmegaConf.to_container(cfg.mpc)
+        eval_lambda = float(mpc.pop("eval_lambda_var"))
+        if not aware:  # the baseline: lambda_v = 0 throughout, everything else equal
+            mpc.update(lambda_var_start=0.0, lambda_var_end=0.0)
+            eval_lambda = 0.0
+        budget_fields = {k: budget[k] for k in _BUDGET_FIELDS}
+        train = TrainConfig(**OmegaConf.to_container(cfg.train), **mpc, **budget_fields)
+        eval_episodes = budget.eval_episodes
+        if isinstance(eval_episodes, bool) or not isinstance(eval_episodes, int) or eval_episodes < 1:
+            raise ValueError(f"budget.eval_episodes must be an integer >= 1, got {eval_episodes!r}")
+        scenario = corruption = None
+        if "scenario" in cfg and cfg.scenario is not None:
+            scenario = str(cfg.scenario.name)
+            if "expand" in cfg.scenario:
+                raise ValueError("scenario 'all' expands only in the sweep; a single stage takes one scenario")
+            corruption = ObservationCorruption.from_dict(OmegaConf.to_container(cfg.scenario.corruption))
+    except (ValueError, TypeError) as err:
+        raise ConfigError(str(err)) from None
+    return JobConfig(
+        seed=seed, model=str(cfg.model.name), uncertainty_aware=aware, env=env, ensemble=ensemble, train=train,
+        eval_lambda_var=eval_lambda, eval_episodes=eval_episodes, scenario=scenario, corruption=corruption,
+    )  # fmt: skip
+
+
+def check_writable(path: Path, what: str) -> None:
+    """ConfigError unless ``path`` (a folder) can be created and written."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError(f"the {what} location {str(path)!r} is not writable ({err.strerror}); "
+                          f"point it elsewhere, e.g. paths.cache=/tmp/safenav-cache") from None  # fmt: skip
+
+
+def tracking_dir(uri: str) -> Path | None:
+    """The folder of a ``sqlite:///`` or ``file:`` tracking URI (None for a server)."""
+    if uri.startswith("sqlite:///"):
+        return Path(uri.removeprefix("sqlite:///")).parent
+    if uri.startswith("file:"):
+        return Path(uri.removeprefix("file:").lstrip("/") if uri.startswith("file://") else uri.removeprefix("file:"))
+    return None

@@ -1,0 +1,277 @@
+"""Jobs of the pipeline and the content-addressed cache that makes them resumable.
+
+A job's output lives under ``<cache>/<kind>/<key>/``, where ``key`` hashes the
+job's resolved configuration, the keys of the jobs it reads, and the code version
+(a hash of the ``safenav`` and ``pipelines`` sources). It is written into a
+temporary folder and renamed into place when complete, so a folder that exists
+is a finished job: re-running finds it, a killed run leaves at most a temporary
+folder behind, and changing an evaluation parameter changes only evaluation keys.
+
+Jobs are plain functions of their :class:`JobSpec` (no MLflow, no global state):
+they run the same in the parent process or in a joblib worker, with one torch
+thread each, so their numbers do not depend on ``n_jobs``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipelines.config import ROOT, JobConfig
+
+KINDS = ("collect", "resample", "train", "evaluate")
+TRAJECTORY_PNGS = 2  # episodes drawn per evaluation
+
+
+@cache
+def code_version() -> str:
+    """Hash of the library and pipeline sources: a change of code changes every key."""
+    digest = hashlib.sha256()
+    for folder in ("safenav", "pipelines"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            digest.update(str(path.relative_to(ROOT)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in sorted(value.items())}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float | int | str | bool) or value is None:
+        return value
+    if hasattr(value, "__dataclass_fields__"):
+        return _jsonable(asdict(value))
+    return str(value)
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """One unit of work: its kind, the configuration it depends on, and where its output goes."""
+
+    kind: str
+    job: JobConfig
+    cache_dir: Path
+    upstream: tuple[str, ...] = ()
+    progress: bool = False
+    #: the configuration the key hashes (only what the job's output depends on)
+    keyed: dict[str, Any] = field(default_factory=dict)
+    #: the whole composed config of the job, logged with it (not part of the key)
+    resolved: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def key(self) -> str:
+        payload = {"kind": self.kind, "config": _jsonable(self.keyed), "upstream": list(self.upstream),
+                   "code": code_version()}  # fmt: skip
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
+
+    @property
+    def path(self) -> Path:
+        return self.cache_dir / self.kind / self.key
+
+    @property
+    def label(self) -> str:
+        j = self.job
+        parts = [self.kind, j.model, f"seed={j.seed}"]
+        if self.kind == "evaluate":
+            parts.append(f"scenario={j.scenario}")
+        return " ".join(parts)
+
+
+def train_spec(job: JobConfig, cache_dir: Path, progress: bool = False, resolved: dict | None = None) -> JobSpec:
+    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": job.train}
+    return JobSpec("train", job, cache_dir, (), progress, keyed, _train_view(resolved))
+
+
+def evaluate_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
+    keyed = {"seed": job.seed, "env": job.env, "scenario": job.scenario, "corruption": job.corruption,
+             "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes}  # fmt: skip
+    return JobSpec("evaluate", job, cache_dir, (train.key,), False, keyed, resolved or {})
+
+
+def collect_spec(job: JobConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
+    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "lambda_var": job.train.schedule(0),
+             "episodes": job.train.episodes_per_cycle}  # fmt: skip
+    return JobSpec("collect", job, cache_dir, (), False, keyed, _train_view(resolved))
+
+
+def resample_spec(job: JobConfig, cache_dir: Path, collect: JobSpec, resolved: dict | None = None) -> JobSpec:
+    keyed = {"seed": job.seed, "members": job.ensemble.num_members}
+    return JobSpec("resample", job, cache_dir, (collect.key,), False, keyed, _train_view(resolved))
+
+
+def _train_view(resolved: dict | None) -> dict:
+    # A training session is shared by every scenario: its logged config names none.
+    return {k: v for k, v in (resolved or {}).items() if k != "scenario"}
+
+
+def load_result(spec: JobSpec) -> dict[str, Any] | None:
+    """The finished job's ``result.json``, or None if it has not run."""
+    meta = spec.path / "result.json"
+    return json.loads(meta.read_text()) if meta.is_file() else None
+
+
+def execute(spec: JobSpec) -> dict[str, Any]:
+    """Run ``spec`` unless its output is cached; return its result (``cached`` says which)."""
+    import torch
+
+    torch.set_num_threads(1)  # the same arithmetic in any process, whatever n_jobs is
+    done = load_result(spec)
+    if done is not None:
+        return {**done, "cached": True}
+    spec.path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{spec.key}-", dir=spec.path.parent))
+    try:
+        result = _RUNNERS[spec.kind](spec, tmp)
+        result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
+                  "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
+                  "code_version": code_version(), **result}  # fmt: skip
+        (tmp / "result.json").write_text(json.dumps(result, indent=2, sort_keys=True, default=float))
+        try:
+            os.rename(tmp, spec.path)  # atomic: the folder appears complete or not at all
+        except OSError:
+            if load_result(spec) is None:  # not a concurrent twin that finished first
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return {**load_result(spec), "cached": False}
+
+
+# -- the runners: (spec, output folder) -> result dict -------------------------------------------
+
+
+def _run_train(spec: JobSpec, out: Path) -> dict[str, Any]:
+    import pandas as pd
+
+    from safenav.ensemble import save_ensemble
+    from safenav.training import train_session
+
+    job = spec.job
+    bar = None
+    if spec.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=job.train.num_cycles, desc=spec.label, unit="cycle", leave=False)
+
+    def on_cycle(cycle: int, metrics: dict[str, float]) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(collisions=f"{metrics['collision_rate']:.2f}", goals=f"{metrics['goal_rate']:.2f}")
+
+    session = train_session(job.seed, job.env, job.ensemble, job.train, on_cycle=on_cycle)
+    if bar is not None:
+        bar.close()
+    save_ensemble(session.ensemble, out / "ensemble.pt")
+    cycles = pd.DataFrame(session.cycles)
+    cycles.index.name = "cycle"
+    cycles.to_csv(out / "cycles.csv")
+    series = {
+        "train/loss": cycles["loss"].tolist(),
+        "train/collision_rate": cycles["collision_rate"].tolist(),
+        "train/goal_rate": cycles["goal_rate"].tolist(),
+        "train/timeout_rate": cycles["timeout_rate"].tolist(),
+        "train/uncertainty_sum_var": cycles["uncertainty_sum_var"].tolist(),
+        "train/lambda_var": cycles["lambda_var"].tolist(),
+    }
+    last = session.cycles[-1]
+    return {"metrics": {"train/final_collision_rate": last["collision_rate"], "train/final_goal_rate": last["goal_rate"]},
+            "series": series}  # fmt: skip
+
+
+def _eval_seed(job: JobConfig) -> int:
+    # The same episodes for every scenario of a seed, so scenarios are compared on paired episodes.
+    return 1_000_000 + job.seed
+
+
+def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
+    import pandas as pd
+    import torch
+
+    from safenav.agent import EnsembleAgent
+    from safenav.ensemble import load_ensemble
+    from safenav.mpc import CostWeights
+    from safenav.training import rollout
+
+    job = spec.job
+    ensemble = load_ensemble(spec.cache_dir / "train" / spec.upstream[0] / "ensemble.pt")
+    weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
+    seed = _eval_seed(job)
+    agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption)
+    pd.DataFrame(batch.episode_table()).to_csv(out / "episodes.csv", index=False)
+    _draw_trajectories(ensemble, weights, job, seed, out)
+    metrics = {f"eval/{k}": v for k, v in batch.metrics().items()}
+    return {"metrics": metrics}
+
+
+def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) -> None:
+    import torch
+
+    from safenav.agent import EnsembleAgent
+    from safenav.envs import PedestrianAvoidanceEnv
+    from safenav.novelty import CorruptObservation
+    from safenav.render import record_episode, save_episode_png
+    from safenav.training import _env_kwargs
+
+    agent = EnsembleAgent(ensemble, weights, 1, robot_speed=job.env.robot_speed, dt=job.env.dt,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+
+    def policy(obs: np.ndarray, info: dict) -> int:
+        if info.get("state", {}).get("time", 0) == 0:
+            agent.reset()
+        action, _ = agent.act(obs[None])
+        agent.record(obs[None], action)
+        return int(action[0])
+
+    env = PedestrianAvoidanceEnv(**_env_kwargs(job.env))
+    if job.corruption is not None and not job.corruption.is_identity:
+        env = CorruptObservation(env, job.corruption)
+    (out / "trajectories").mkdir()
+    for k in range(TRAJECTORY_PNGS):
+        record = record_episode(env, policy, seed=seed + k)
+        title = f"{job.model}, seed {job.seed}, {job.scenario}: episode {k}"
+        save_episode_png(record, out / "trajectories" / f"episode_{k}.png", dpi=80, title=title)
+
+
+def _run_collect(spec: JobSpec, out: Path) -> dict[str, Any]:
+    import torch
+
+    from safenav.agent import EnsembleAgent
+    from safenav.ensemble import LSTMEnsemble
+    from safenav.training import rollout
+
+    job = spec.job
+    ensemble = LSTMEnsemble(job.ensemble, generator=torch.Generator().manual_seed(job.seed))
+    agent = EnsembleAgent(ensemble, job.train.weights(job.train.schedule(0)), job.train.episodes_per_cycle,
+                          generator=torch.Generator().manual_seed(job.seed))  # fmt: skip
+    batch = rollout(agent, job.env, job.train.episodes_per_cycle, seed=job.seed)
+    np.savez_compressed(out / "episodes.npz", **{k: v for k, v in vars(batch).items() if isinstance(v, np.ndarray)})
+    return {"metrics": {f"collect/{k}": v for k, v in batch.metrics().items()}}
+
+
+def _run_resample(spec: JobSpec, out: Path) -> dict[str, Any]:
+    from safenav.ensemble import bootstrap_indices
+
+    job = spec.job
+    data = np.load(spec.cache_dir / "collect" / spec.upstream[0] / "episodes.npz")
+    steps = len(data["actions"])
+    indices = bootstrap_indices(steps, job.ensemble.num_members, np.random.default_rng(job.seed))
+    np.save(out / "bootstrap_indices.npy", indices)
+    distinct = float(np.mean([len(np.unique(row)) / steps for row in indices]))
+    return {"metrics": {"resample/steps": float(steps), "resample/distinct_fraction": distinct}}
+
+
+_RUNNERS = {"train": _run_train, "evaluate": _run_evaluate, "collect": _run_collect, "resample": _run_resample}

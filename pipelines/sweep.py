@@ -1,0 +1,203 @@
+"""Run every (model, seed, scenario) job of a sweep in parallel, cached and tracked.
+
+    python -m pipelines.sweep +scenario=all seed=range(20)
+    python -m pipelines.sweep budget=smoke seed=0,1 model=aware,unaware scenario=noise,mask_pos n_jobs=2
+
+Hydra's sweep syntax (``range(...)``, ``a,b,c``, ``+scenario=all``) works without
+``--multirun``: this driver parses the overrides with Hydra's parser, expands the
+sweeps, composes one config per job and checks them all before anything runs.
+Training sessions (one per model and seed, shared by all scenarios of that seed)
+run first, then the evaluations, each group in parallel with joblib. Results are
+cached (see ``pipelines.jobs``) and logged to MLflow by this process: one parent
+run for the sweep and one child run per job.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from pipelines.config import (
+    GROUPS,
+    SCENARIOS,
+    ConfigError,
+    build_job,
+    check_writable,
+    compose_config,
+    group_options,
+    normalize_overrides,
+    tracking_dir,
+)
+from pipelines.jobs import JobSpec, evaluate_spec, execute, train_spec
+
+EXIT_BAD_INPUT = 2
+
+
+@dataclass
+class Plan:
+    trains: list[JobSpec]
+    evaluations: list[JobSpec]
+    settings: dict[str, Any]  # study, n_jobs, progress, tracking, cache
+
+    @property
+    def jobs(self) -> list[JobSpec]:
+        return self.trains + self.evaluations
+
+    @property
+    def sweep_hash(self) -> str:
+        keys = sorted(spec.key for spec in self.jobs)
+        return hashlib.sha256(json.dumps(keys).encode()).hexdigest()[:20]
+
+
+def expand_overrides(overrides: list[str]) -> list[list[str]]:
+    """The cartesian product of the sweep overrides, each combination a plain override list."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(normalize_overrides(overrides))
+    except Exception as err:  # noqa: BLE001 - Hydra's parse errors
+        raise ConfigError(f"cannot parse the overrides {overrides}: {str(err).splitlines()[0]}") from None
+    axes: list[list[str]] = []
+    for override in parsed:
+        key = override.get_key_element()
+        if override.is_sweep_override():
+            values = list(override.sweep_string_iterator())
+        else:
+            values = [override.get_value_element_as_str()]
+        if override.key_or_group == "scenario":
+            values = [s for v in values for s in (SCENARIOS if v == "all" else [v])]
+        axes.append([f"{key}={v}" for v in values])
+    return [list(combo) for combo in itertools.product(*axes)] if axes else [[]]
+
+
+def plan(overrides: list[str]) -> Plan:
+    """Compose and check every job; ConfigError before anything runs or is written."""
+    combos = expand_overrides(overrides)
+    trains: dict[str, JobSpec] = {}
+    evaluations: dict[str, JobSpec] = {}
+    settings: dict[str, Any] = {}
+    for combo in combos:
+        if not any(o.lstrip("+").startswith("scenario=") for o in combo):
+            combo = [*combo, "+scenario=train"]  # a sweep without scenarios evaluates on the training distribution
+        cfg = compose_config(combo)
+        job = build_job(cfg)
+        current = {
+            "study": str(cfg.study),
+            "n_jobs": cfg.n_jobs,
+            "progress": cfg.progress,
+            "tracking_uri": str(cfg.tracking.uri),
+            "artifact_root": str(cfg.tracking.artifact_root),
+            "experiment": str(cfg.tracking.experiment),
+            "cache": Path(str(cfg.paths.cache)),
+        }
+        if settings and current != settings:
+            raise ConfigError("study, n_jobs, progress, tracking and paths must be the same for every job of a sweep")
+        settings = current
+        if isinstance(settings["n_jobs"], bool) or not isinstance(settings["n_jobs"], int) or settings["n_jobs"] == 0:
+            raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {settings['n_jobs']!r}")
+        if not isinstance(settings["progress"], bool):
+            raise ConfigError(f"progress must be true or false, got {settings['progress']!r}")
+        resolved = OmegaConf.to_container(cfg)
+        train = train_spec(job, settings["cache"], progress=settings["progress"], resolved=resolved)
+        trains.setdefault(train.key, train)
+        evaluation = evaluate_spec(job, settings["cache"], train, resolved=resolved)
+        evaluations.setdefault(evaluation.key, evaluation)
+    check_writable(settings["cache"], "cache")
+    folder = tracking_dir(settings["tracking_uri"])
+    if folder is not None:
+        check_writable(folder, "tracking")
+    check_writable(Path(settings["artifact_root"]), "MLflow artifact")
+    return Plan(list(trains.values()), list(evaluations.values()), settings)
+
+
+def _tags(spec: JobSpec) -> dict[str, str]:
+    tags = {"model": spec.job.model, "seed": str(spec.job.seed)}
+    if spec.kind == "evaluate":
+        tags["scenario"] = str(spec.job.scenario)
+    return tags
+
+
+def run(plan_: Plan, command: str = "") -> dict[str, Any]:
+    """Execute a checked plan; return the parent run id and every job's result, in plan order."""
+    from joblib import Parallel, delayed
+    from tqdm.auto import tqdm
+
+    from pipelines.tracking import Tracker
+
+    s = plan_.settings
+    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"])  # creates the store before workers
+    parent = tracker.parent_run(plan_.sweep_hash, f"sweep {command}".strip(),
+                                {"command": command[:500], "jobs": str(len(plan_.jobs))})  # fmt: skip
+    results: dict[str, dict[str, Any]] = {}
+    bar = tqdm(total=len(plan_.jobs), desc="sweep", unit="job", disable=not s["progress"])
+    started = time.perf_counter()
+    for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
+        parallel = Parallel(n_jobs=s["n_jobs"], return_as="generator_unordered", backend="loky")
+        for result in parallel(delayed(execute)(spec) for spec in group):
+            spec = next(sp for sp in group if sp.key == result["key"])
+            result["run_id"] = tracker.log_job(result, spec.path, parent, _tags(spec))
+            results[result["key"]] = result
+            bar.update(1)
+    bar.close()
+    ordered = [results[spec.key] for spec in plan_.jobs]
+    return {"parent_run_id": parent, "results": ordered, "wall_time_s": time.perf_counter() - started}
+
+
+HELP = """\
+usage: python -m pipelines.sweep [KEY=VALUE ...]
+
+Runs the (model, seed, scenario) jobs of a sweep in parallel, cached and tracked in MLflow.
+Hydra sweep syntax works without --multirun: seed=range(20), seed=0,3,5, model=aware,unaware,
+scenario=noise,mask_pos, +scenario=all (the five scenarios).
+
+Config groups (choose an option with group=option):
+{groups}
+Top-level keys: seed (session seed), study (MLflow experiment), n_jobs (-1: all cores),
+progress (true/false). Any key of the composed config below can be overridden, e.g.
+env.dt=0.2 model.ensemble.keep_prob=0.8 budget.eval_episodes=100 paths.cache=/tmp/cache.
+
+The composed default config:
+{config}"""
+
+
+def help_text() -> str:
+    from omegaconf import OmegaConf
+
+    lines = []
+    for group in GROUPS:
+        options = group_options(group)
+        lines.append(f"  {group:<11} {', '.join(options)}")
+    cfg = compose_config(["+scenario=train"])
+    return HELP.format(groups="\n".join(lines), config=OmegaConf.to_yaml(cfg))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(help_text())
+        return 0
+    if "--multirun" in args or "-m" in args:
+        args = [a for a in args if a not in ("--multirun", "-m")]  # sweeping is this driver's job anyway
+    try:
+        checked = plan(args)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    outcome = run(checked, " ".join(args))
+    fresh = sum(not r["cached"] for r in outcome["results"])
+    print(f"{len(outcome['results'])} jobs ({fresh} computed, {len(outcome['results']) - fresh} from the cache) "
+          f"in {outcome['wall_time_s']:.1f} s; MLflow parent run {outcome['parent_run_id']} "
+          f"in experiment '{checked.settings['experiment']}'")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
