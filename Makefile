@@ -12,7 +12,7 @@ TEST_STAMP := $(VENV)/.safenav-test-installed
 PYTEST_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv reproduce demo test test-all lint format bench clean
+.PHONY: help venv reproduce sweep-smoke demo ui test test-all lint format bench clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-10s %s\n", $$1, $$2}'
@@ -31,6 +31,12 @@ venv: $(STAMP) ## Create or update the virtual environment (.venv)
 
 reproduce: $(STAMP) ## Run the main job: the paper's Table 1 and figures (stages land issue by issue)
 	$(BIN)/python -m pipelines.reproduce
+
+sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 seeds x 5 scenarios, under a minute)
+	$(BIN)/python -m pipelines.sweep budget=smoke +scenario=all seed=0,1 study=smoke
+
+ui: $(STAMP) ## Serve the MLflow UI for this project's store on http://127.0.0.1:5000
+	$(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlruns/mlflow.db --host 127.0.0.1 --port 5000
 
 demo: $(STAMP) ## Draw one episode of the environment to docs/episode.png
 	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png

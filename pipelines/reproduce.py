@@ -16,10 +16,10 @@ safenav reproduce — what runs today and what is still to land
   [done]    environment: safenav/PedestrianAvoidance-v0 with RVO (ORCA), non-cooperative
             and static pedestrians, the four test conditions, single and vector forms.
             Drawn now to docs/episode.png.
-  [pending] agent: ensemble of 5 LSTMs x 20 MC-dropout masks, MPC, observe-act-train loop.
-  [pending] pipeline: Hydra stages collect -> resample -> train -> evaluate -> aggregate,
-            a joblib sweep (python -m pipelines.sweep +scenario=all seed=range(20)),
-            MLflow tracking and a content-addressed cache.
+  [done]    agent: ensemble, MPC and the observe-act-train loop (safenav/), first version.
+  [done]    pipeline: Hydra stages collect, resample, train, evaluate, aggregate; the sweep
+            (python -m pipelines.sweep +scenario=all seed=range(20)); MLflow tracking
+            (make ui) and a content-addressed cache. `make sweep-smoke` runs it in under a minute.
   [pending] results: results/table1.{csv,md,tex}, collisions.png, local_minima.png,
             novelty_1d.png, regional_uncertainty.png, trajectories.png, claims.md.
 
