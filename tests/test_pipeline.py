@@ -159,5 +159,11 @@ def test_unwritable_cache_is_refused(tmp_path, capsys):
 def test_help_lists_groups_and_keys(capsys):
     assert sweep.main(["--help"]) == 0
     out = capsys.readouterr().out
-    for text in ("scenario", "all, dropped, mask_pos, mask_vel, noise, train", "budget", "paper, quick, smoke", "n_jobs"):
+    for text in (
+        "scenario",
+        "all, dropped, mask_pos, mask_vel, noise, train",
+        "budget",
+        "paper, quick, smoke",
+        "n_jobs",
+    ):
         assert text in out
