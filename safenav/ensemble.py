@@ -56,6 +56,7 @@ __all__ = [
 ]
 
 DROPOUT_SITES = ("input", "recurrent", "output")
+BACKENDS = ("auto", "torch", "compiled")
 # Rows (dropout sample x episode) per chunk of the last-step computation; sized so that
 # one chunk's gate tensor (members x rows x 4 x P x H floats) stays within the L2 cache.
 _ROW_CHUNK = 96
@@ -228,6 +229,7 @@ class LSTMEnsemble(nn.Module):
         obs: torch.Tensor,
         generator: torch.Generator | None = None,
         dropout: bool = True,
+        backend: str = "auto",
     ) -> torch.Tensor:
         """P(collision) of every primitive, for every member and dropout sample: ``(M, S, B, P)``.
 
@@ -238,7 +240,12 @@ class LSTMEnsemble(nn.Module):
             obs: ``(B, obs_dim)`` the current observation.
             generator: source of the dropout masks.
             dropout: False gives each member's deterministic prediction S times.
+            backend: ``"torch"`` (differentiable), ``"compiled"`` (``safenav._lstm_kernel``,
+                inference only, faster when every sample runs its own LSTM), or ``"auto"``:
+                compiled when gradients are off and input or recurrent masks are active.
         """
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
         cfg = self.config
         b = obs.shape[0]
         if history.shape != (b, cfg.history_length, cfg.input_size):
@@ -258,10 +265,12 @@ class LSTMEnsemble(nn.Module):
         # Without input or recurrent masks every dropout sample of a member runs the same
         # LSTM: run it once per episode and let the output masks make the samples.
         shared = mask_in is None and masks["recurrent"] is None
+        if backend == "compiled" or (backend == "auto" and not shared and not torch.is_grad_enabled()):
+            return self._compiled_samples(history, history_valid, obs, masks)
         reps = 1 if shared else s
         rows = reps * b  # row = (sample, episode)
-        hist = history.unsqueeze(0).expand(reps, -1, -1, -1).reshape(1, rows, cfg.history_length, -1)
-        valid = history_valid.unsqueeze(0).expand(reps, -1, -1).reshape(1, rows, -1)
+        hist = history.unsqueeze(0).expand(reps, -1, -1, -1).reshape(1, rows, cfg.history_length, cfg.input_size)
+        valid = history_valid.unsqueeze(0).expand(reps, -1, -1).reshape(1, rows, cfg.history_length)
         h, c = self._run_history(hist.expand(m, -1, -1, -1), valid.expand(m, -1, -1), masks)  # (M, rows, H)
         # Last step: the observation part of the gates is shared by all primitives; the
         # one-hot primitive adds one row of weight_ih (times its input-mask entry).
@@ -295,6 +304,28 @@ class LSTMEnsemble(nn.Module):
                 h_last = h_last * mask_out[:, :, None, :]
             logits = torch.baddbmm(self.head_bias, h_last.reshape(m, rows * p, hid), self.head_weight)
         return torch.sigmoid(logits).reshape(m, s, b, p)
+
+    def _compiled_samples(self, history, history_valid, obs, masks) -> torch.Tensor:
+        from safenav._lstm_kernel import primitive_probabilities
+
+        cfg = self.config
+        b = obs.shape[0]
+        rows = cfg.num_dropout_samples * b
+
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().numpy(), dtype=np.float32)
+
+        def mask(site: str, width: int) -> np.ndarray:
+            m = masks[site]
+            return np.ones((cfg.num_members, rows, width), np.float32) if m is None else arr(m)
+
+        out = np.empty((cfg.num_members, cfg.num_dropout_samples, b, cfg.num_primitives), dtype=np.float32)
+        primitive_probabilities(
+            arr(self.weight_ih), arr(self.weight_hh), arr(self.bias[:, 0]), arr(self.head_weight[:, :, 0]),
+            arr(self.head_bias[:, 0, 0]), arr(history), np.ascontiguousarray(history_valid.numpy()), arr(obs),
+            mask("input", cfg.input_size), mask("recurrent", cfg.hidden_size), mask("output", cfg.hidden_size), out,
+        )  # fmt: skip
+        return torch.from_numpy(out)
 
     def _check_inputs(self, inputs: torch.Tensor, valid: torch.Tensor) -> None:
         cfg = self.config

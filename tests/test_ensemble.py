@@ -199,3 +199,28 @@ def test_output_only_dropout_shares_the_lstm_across_samples():
                 for s in range(4):
                     expected = torch.sigmoid(head(out[0, -1] * mask[m, s * 3 + b]))[0]
                     torch.testing.assert_close(samples[m, s, b, u], expected, atol=1e-6, rtol=0)
+
+
+@torch.no_grad()
+@pytest.mark.parametrize(
+    "sites", [("input", "recurrent", "output"), ("input",), ("recurrent", "output"), ("output",), ()]
+)
+def test_compiled_backend_equals_torch(sites):
+    cfg = EnsembleConfig(dropout_sites=sites)
+    ens = make(cfg)
+    hist, valid, obs = random_history(cfg, 7)  # includes padded histories
+    torch_path = ens.primitive_samples(hist, valid, obs, generator=torch.Generator().manual_seed(4), backend="torch")
+    compiled = ens.primitive_samples(hist, valid, obs, generator=torch.Generator().manual_seed(4), backend="compiled")
+    torch.testing.assert_close(compiled, torch_path, atol=1e-6, rtol=0)
+
+
+def test_compiled_backend_without_history_and_bad_backend():
+    cfg = EnsembleConfig(num_members=2, num_dropout_samples=3, history_length=0)
+    ens = make(cfg)
+    hist, valid, obs = random_history(cfg, 2)
+    with torch.no_grad():
+        a = ens.primitive_samples(hist, valid, obs, generator=torch.Generator().manual_seed(1), backend="torch")
+        b = ens.primitive_samples(hist, valid, obs, generator=torch.Generator().manual_seed(1), backend="compiled")
+    torch.testing.assert_close(a, b, atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match=r"unknown backend 'gpu'; valid: \['auto', 'torch', 'compiled'\]"):
+        ens.primitive_samples(hist, valid, obs, backend="gpu")
