@@ -22,6 +22,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 
+from safenav._config import require_int
 from safenav.ensemble import EnsembleConfig
 from safenav.novelty import NOVEL_CONDITIONS, ObservationCorruption
 from safenav.pedestrians import PEDESTRIAN_POLICIES
@@ -140,8 +141,10 @@ class JobConfig:
 
 def _int(cfg: DictConfig, key: str, minimum: int) -> int:
     value = cfg.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}")
+    try:
+        require_int(key, value, minimum)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     return value
 
 
@@ -165,8 +168,7 @@ def build_job(cfg: DictConfig) -> JobConfig:
         budget_fields = {k: budget[k] for k in _BUDGET_FIELDS}
         train = TrainConfig(**OmegaConf.to_container(cfg.train), **mpc, **budget_fields)
         eval_episodes = budget.eval_episodes
-        if isinstance(eval_episodes, bool) or not isinstance(eval_episodes, int) or eval_episodes < 1:
-            raise ValueError(f"budget.eval_episodes must be an integer >= 1, got {eval_episodes!r}")
+        require_int("budget.eval_episodes", eval_episodes, 1)
         scenario = corruption = None
         if "scenario" in cfg and cfg.scenario is not None:
             scenario = str(cfg.scenario.name)

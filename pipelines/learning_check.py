@@ -67,6 +67,10 @@ def main(argv: list[str] | None = None) -> dict:
         report[f"trained_{condition}"] = evaluate(
             session.ensemble, config, env, args.eval_episodes, args.seed, condition
         )
+    # The same trained ensemble without the variance penalty (the unaware cost).
+    report["trained_train_lambda_var_0"] = evaluate(
+        session.ensemble, config, env, args.eval_episodes, args.seed, "train", lambda_var=0.0
+    )
     report["wall_time_s"] = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")

@@ -20,3 +20,9 @@ def build(cls: type[T], values: dict[str, Any], what: str) -> T:
     """``cls(**values)`` after :func:`check_keys`; lists become tuples (config files give lists)."""
     check_keys(cls, values, what)
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+def require_int(name: str, value: Any, minimum: int) -> None:
+    """ValueError unless ``value`` is an integer (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")

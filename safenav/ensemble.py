@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safenav._config import build
+from safenav._config import build, require_int
 from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
@@ -79,11 +79,8 @@ class EnsembleConfig:
 
     def __post_init__(self) -> None:
         for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not (isinstance(self.history_length, int) and self.history_length >= 0):
-            raise ValueError(f"history_length must be an integer >= 0 (past steps), got {self.history_length!r}")
+            require_int(name, getattr(self, name), 1)
+        require_int("history_length", self.history_length, 0)
         if not (isinstance(self.keep_prob, int | float) and 0.0 < self.keep_prob <= 1.0):
             raise ValueError(f"keep_prob must lie in (0, 1] (1 = no dropout), got {self.keep_prob!r}")
         sites = tuple(self.dropout_sites)

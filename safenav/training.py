@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from safenav._config import require_int
 from safenav.agent import EnsembleAgent
 from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
 from safenav.envs import PedestrianAvoidanceVectorEnv
@@ -64,9 +65,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle", "batch_size", "label_horizon"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            require_int(name, getattr(self, name), 1)
         if self.label not in LABELS:
             raise ValueError(f"unknown label {self.label!r}; valid: {list(LABELS)}")
         if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
