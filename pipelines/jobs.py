@@ -224,7 +224,6 @@ def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) 
     from safenav.envs import PedestrianAvoidanceEnv
     from safenav.novelty import CorruptObservation
     from safenav.render import record_episode, save_episode_png
-    from safenav.training import _env_kwargs
 
     agent = EnsembleAgent(ensemble, weights, 1, robot_speed=job.env.robot_speed, dt=job.env.dt,
                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
@@ -236,7 +235,7 @@ def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) 
         agent.record(obs[None], action)
         return int(action[0])
 
-    env = PedestrianAvoidanceEnv(**_env_kwargs(job.env))
+    env = PedestrianAvoidanceEnv(**job.env.to_kwargs())
     if job.corruption is not None and not job.corruption.is_identity:
         env = CorruptObservation(env, job.corruption)
     (out / "trajectories").mkdir()

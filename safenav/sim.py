@@ -24,7 +24,7 @@ Physics of one step (``dt`` seconds), in this order:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -125,6 +125,10 @@ class EnvConfig:
     @property
     def policy(self) -> PedestrianPolicy:
         return self._policy  # type: ignore[attr-defined]
+
+    def to_kwargs(self) -> dict[str, Any]:
+        """The fields as keyword arguments of the environments (the inverse of :meth:`from_kwargs`)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:

@@ -143,7 +143,7 @@ def rollout(
     corruption: ObservationCorruption | None = None,
 ) -> EpisodeBatch:
     """Run ``num_episodes`` episodes, one per sub-env of a vector env, to their end."""
-    env = PedestrianAvoidanceVectorEnv(num_episodes, **_env_kwargs(env_config))
+    env = PedestrianAvoidanceVectorEnv(num_episodes, **env_config.to_kwargs())
     if corruption is not None and not corruption.is_identity:
         env = CorruptObservationVector(env, corruption)
     obs, _ = env.reset(seed=seed)
@@ -186,12 +186,6 @@ def rollout(
         length=length,
         dt=env_config.dt,
     )
-
-
-def _env_kwargs(config: EnvConfig) -> dict:
-    from dataclasses import fields
-
-    return {f.name: getattr(config, f.name) for f in fields(EnvConfig)}
 
 
 class ExperienceSet:

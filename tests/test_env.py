@@ -221,3 +221,11 @@ def test_bad_actions():
 def test_step_before_reset():
     with pytest.raises(RuntimeError, match="reset"):
         PedestrianAvoidanceEnv().step(0)
+
+
+def test_config_round_trips_through_kwargs():
+    from safenav.sim import EnvConfig
+
+    config = EnvConfig(pedestrian="static", dt=0.2, goal_distance=(3.0, 5.0))
+    assert EnvConfig.from_kwargs(**config.to_kwargs()) == config
+    assert PedestrianAvoidanceEnv(**config.to_kwargs()).config == config
