@@ -118,10 +118,7 @@ def sample_mean_and_variance(samples: torch.Tensor) -> tuple[torch.Tensor, torch
 
 def sample_variance(samples: torch.Tensor) -> torch.Tensor:
     """Unbiased sample variance over the N passes: ``(M, S, B, P) -> (B, P)`` (zero when N = 1)."""
-    flat = samples.reshape(-1, *samples.shape[2:])  # (N, B, P)
-    if flat.shape[0] < 2:
-        return torch.zeros_like(flat[0])
-    return flat.var(dim=0, unbiased=True)
+    return sample_mean_and_variance(samples)[1]
 
 
 def bootstrap_indices(num_samples: int, num_members: int, rng: np.random.Generator) -> np.ndarray:
