@@ -141,12 +141,17 @@ def rollout(
     num_episodes: int,
     seed: int,
     corruption: ObservationCorruption | None = None,
+    options: dict | None = None,
 ) -> EpisodeBatch:
-    """Run ``num_episodes`` episodes, one per sub-env of a vector env, to their end."""
+    """Run ``num_episodes`` episodes, one per sub-env of a vector env, to their end.
+
+    ``options`` are the vector env's reset options (e.g. a fixed start, goal and
+    obstacle for every episode); None draws every episode at random.
+    """
     env = PedestrianAvoidanceVectorEnv(num_episodes, **env_config.to_kwargs())
     if corruption is not None and not corruption.is_identity:
         env = CorruptObservationVector(env, corruption)
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options=options)
     agent.reset()
     active = np.ones(num_episodes, dtype=bool)
     outcome = np.zeros((3, num_episodes), dtype=bool)
@@ -285,8 +290,13 @@ def train_session(
     ensemble_config: EnsembleConfig | None = None,
     config: TrainConfig | None = None,
     on_cycle: Callable[[int, dict[str, float]], None] | None = None,
+    episode_options: dict | None = None,
 ) -> SessionResult:
-    """One training session; the same seed gives the same weights on the same machine."""
+    """One training session; the same seed gives the same weights on the same machine.
+
+    ``episode_options`` (reset options of the vector env) fix parts of every
+    training episode, e.g. the local-minima study's start, goal and static obstacle.
+    """
     env_config = env_config or EnvConfig()
     ensemble_config = ensemble_config or EnsembleConfig()
     config = config or TrainConfig()
@@ -306,7 +316,8 @@ def train_session(
     for cycle in range(config.num_cycles):
         lambda_var = config.schedule(cycle)
         agent.weights = config.weights(lambda_var)
-        batch = rollout(agent, env_config, config.episodes_per_cycle, seed=env_seed + cycle * config.episodes_per_cycle)
+        batch = rollout(agent, env_config, config.episodes_per_cycle, seed=env_seed + cycle * config.episodes_per_cycle,
+                        options=episode_options)  # fmt: skip
         experience.add(batch)
         loss = train_members(ensemble, optimizer, experience, config, rng, generator)
         metrics = {

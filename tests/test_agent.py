@@ -96,3 +96,14 @@ def test_training_on_empty_experience_is_refused():
     optimizer = torch.optim.Adam(ens.parameters())
     with pytest.raises(ValueError, match="experience set is empty"):
         train_members(ens, optimizer, ExperienceSet(SMALL), TrainConfig(), np.random.default_rng(0), torch.Generator())
+
+
+def test_rollout_with_fixed_episode_options():
+    ens = LSTMEnsemble(SMALL, generator=torch.Generator().manual_seed(0))
+    agent = EnsembleAgent(ens, CostWeights(0.0), 6, dropout=False)
+    options = {"robot_position": [0, 0], "robot_goal": [10, 0], "pedestrian_position": [2, 0],
+               "pedestrian_goal": [2, 0]}  # fmt: skip
+    batch = rollout(agent, EnvConfig(pedestrian="static"), 6, seed=0, options=options)
+    # Every episode is the same and the agent is deterministic: identical outcomes.
+    assert len(set(batch.length.tolist())) == 1 and len(set(batch.collision.tolist())) == 1
+    np.testing.assert_allclose(batch.obs[batch.episode == 0][0, :2], [2, 0], atol=1e-6)  # obstacle 2 m ahead
