@@ -29,8 +29,12 @@ $(TEST_STAMP): $(STAMP)
 
 venv: $(STAMP) ## Create or update the virtual environment (.venv)
 
-reproduce: $(STAMP) ## Run the main job: the paper's Table 1 and figures (stages land issue by issue)
-	$(BIN)/python -m pipelines.reproduce
+BUDGET ?= paper
+SEEDS ?= 20
+
+reproduce: $(STAMP) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick SEEDS=3 for minutes)
+	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
+	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) --seeds $(SEEDS)
 
 sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 seeds x 5 scenarios, under a minute)
 	$(BIN)/python -m pipelines.sweep budget=smoke +scenario=all seed=0,1 study=smoke
