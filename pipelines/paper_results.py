@@ -164,13 +164,13 @@ def claims(runs, table, local_minima: dict | None, novelty_1d: dict | None) -> l
         ok = i["final_collision_rate_mean"] + i["final_collision_rate_ci95"] < (
             c["final_collision_rate_mean"] - c["final_collision_rate_ci95"])  # fmt: skip
         lines.append(f"| Challenging case: increasing lambda_v ends with fewer collisions than constant | ~80 % vs lower (Fig. 6) | "
-                     f"{_fmt(c['final_collision_rate_mean'])} ± {_fmt(c['final_collision_rate_ci95'], 2)} vs "
-                     f"{_fmt(i['final_collision_rate_mean'])} ± {_fmt(i['final_collision_rate_ci95'], 2)} | "
+                     f"constant {_fmt(c['final_collision_rate_mean'])} ± {_fmt(c['final_collision_rate_ci95'], 2)} vs "
+                     f"increasing {_fmt(i['final_collision_rate_mean'])} ± {_fmt(i['final_collision_rate_ci95'], 2)} | "
                      f"{verdict(ok)} (95 % CIs disjoint, increasing below) |")  # fmt: skip
         e1, e2 = s["easy/constant"], s["easy/increasing"]
         ok = max(e1["final_collision_rate_mean"], e2["final_collision_rate_mean"]) < 0.05
         lines.append(f"| Easy case: both schedules end near zero collisions | near zero (Fig. 6) | "
-                     f"{_fmt(e1['final_collision_rate_mean'])} and {_fmt(e2['final_collision_rate_mean'])} | "
+                     f"constant {_fmt(e1['final_collision_rate_mean'])}, increasing {_fmt(e2['final_collision_rate_mean'])} | "
                      f"{verdict(ok)} (both final means < 5 %) |")  # fmt: skip
     if novelty_1d is not None:
         right, left = novelty_1d["right (training side)"], novelty_1d["left (novel side)"]
