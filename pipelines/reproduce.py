@@ -6,12 +6,12 @@
    unaware x the five scenarios x ``--seeds`` seeds at ``--budget``.
 2. The local-minima study and the 1-D novelty study (sizes by budget).
 3. From the sweep's tracked runs: ``table1.{csv,md,tex}``, ``collisions.png``,
-   ``claims.md``, and ``README.md`` (command, budget, commit, experiment, wall
-   time, machine), all in ``--out`` and logged to the sweep's parent run.
+   ``claims.md``; from its seed-0 ensembles ``regional_uncertainty.png`` and
+   ``trajectories.png``; and ``README.md`` (command, budget, commit, experiment,
+   wall time, machine), all in ``--out`` and logged to the sweep's parent run.
 
 At ``--budget paper`` this is hours of work on two cores; every finished job is
 cached, so an interrupted run continues where it stopped. Bad arguments exit 2.
-The regional-uncertainty and trajectory figures are not produced yet.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipelines import local_minima, novelty_1d, paper_results, sweep
+from pipelines import episode_figures, local_minima, novelty_1d, paper_results, sweep
 from pipelines.config import ROOT, ConfigError
 from pipelines.tracking import git_commit
 
@@ -47,6 +47,19 @@ def runs_table(outcome: dict) -> pd.DataFrame:
         row.update({k.removeprefix("eval/"): v for k, v in result["metrics"].items()})
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def draw_episode_figures(checked, out: Path) -> dict:
+    """Figs. 3-4 from the seed-0 aware and unaware ensembles of the sweep."""
+    from safenav.ensemble import load_ensemble
+    from safenav.mpc import CostWeights
+
+    trains = {(spec.job.model, spec.job.seed): spec for spec in checked.trains}
+    aware, unaware = trains[("aware", 0)], trains[("unaware", 0)]
+    job = aware.job
+    weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
+    return episode_figures.draw(load_ensemble(aware.path / "ensemble.pt"), load_ensemble(unaware.path / "ensemble.pt"),
+                                job.env, weights, out)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = runs_table(outcome)
     runs.sort_values(["model", "scenario", "seed"]).to_csv(args.out / "runs.csv", index=False)
     paper_results.build(runs, lm, n1d, args.out)
+    episode = draw_episode_figures(checked, args.out)
     wall = time.perf_counter() - started
     command = "python -m pipelines.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
     readme = f"""# Results
@@ -93,7 +107,8 @@ Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 - wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()})
 
 Files: `table1.md` (`.csv`, `.tex`), `collisions.png`, `claims.md`, `local_minima.png`, `novelty_1d.png`,
-`runs.csv`, and the JSON reports of the two side studies.
+`regional_uncertainty.png` and `trajectories.png` (seed-0 ensembles; episode: {episode["rule"]}, seed
+{episode["seed"]}), `runs.csv`, and the JSON reports of the two side studies.
 """
     (args.out / "README.md").write_text(readme)
     from pipelines.tracking import Tracker
@@ -102,7 +117,8 @@ Files: `table1.md` (`.csv`, `.tex`), `collisions.png`, `claims.md`, `local_minim
         checked.settings["tracking_uri"], checked.settings["experiment"], checked.settings["artifact_root"]
     )
     for name in ("table1.csv", "table1.md", "table1.tex", "collisions.png", "claims.md", "README.md",
-                 "local_minima.png", "local_minima.json", "novelty_1d.png", "novelty_1d.json", "runs.csv"):  # fmt: skip
+                 "local_minima.png", "local_minima.json", "novelty_1d.png", "novelty_1d.json", "runs.csv",
+                 "regional_uncertainty.png", "trajectories.png"):  # fmt: skip
         tracker.client.log_artifact(outcome["parent_run_id"], str(args.out / name), "results")
     print((args.out / "claims.md").read_text())
     print(json.dumps({"wall_time_s": wall, "out": str(args.out)}))

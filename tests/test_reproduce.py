@@ -12,7 +12,7 @@ def test_reproduce_at_smoke_budget(tmp_path):
             f"tracking.artifact_root={tmp_path / 'art'}"]  # fmt: skip
     assert reproduce.main(args) == 0
     expected = {"table1.csv", "table1.md", "table1.tex", "collisions.png", "claims.md", "README.md",
-                "local_minima.png", "novelty_1d.png", "runs.csv"}  # fmt: skip
+                "local_minima.png", "novelty_1d.png", "runs.csv", "regional_uncertainty.png", "trajectories.png"}  # fmt: skip
     assert expected <= {p.name for p in out.iterdir()}
     table = pd.read_csv(out / "table1.csv")
     assert table["paper_mean"].tolist() == [0.363, 0.820, 1.93, 1.37, 2.41]

@@ -1,0 +1,133 @@
+"""The paper's single-episode figures (Figs. 3 and 4) from trained ensembles.
+
+``draw(aware, unaware, env_config, weights, out)`` searches up to ``SEARCH``
+noisy episodes (seeds 0, 1, ...) for the first one in which the unaware agent
+collides and the aware one does not (the paper's illustrative case; if there is
+none, the first episode where their outcomes differ, else episode 0), then writes:
+
+- ``regional_uncertainty.png``: the aware agent's 11 primitives at the step of its
+  largest summed variance, each drawn as a ray coloured by Var(P_coll), with the
+  true and the observed (noisy) pedestrian;
+- ``trajectories.png``: the aware and the unaware agent's full trajectories in
+  that episode, side by side.
+
+The chosen seed and rule are written into the figures' titles.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from safenav.agent import EnsembleAgent
+from safenav.envs import PedestrianAvoidanceEnv
+from safenav.mpc import CostWeights
+from safenav.novelty import NOVEL_CONDITIONS, CorruptObservation
+from safenav.primitives import PRIMITIVE_ANGLES
+from safenav.render import EpisodeRecord, plot_episode
+from safenav.sim import EnvConfig
+
+SEARCH = 50
+
+
+def run_episode(ensemble, weights: CostWeights, env_config: EnvConfig, seed: int) -> tuple[EpisodeRecord, list[dict]]:
+    """One noisy episode; returns its record and, per step, the state, observation and variances."""
+    env = CorruptObservation(PedestrianAvoidanceEnv(**env_config.to_kwargs()), NOVEL_CONDITIONS["noise"])
+    agent = EnsembleAgent(ensemble, weights, 1, robot_speed=env_config.robot_speed, dt=env_config.dt,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    obs, info = env.reset(seed=seed)
+    steps, actions, states = [], [], [info["state"]]
+    done = False
+    while not done:
+        action, diag = agent.act(obs[None])
+        agent.record(obs[None], action)
+        steps.append({"state": info["state"], "obs": obs, "var": diag["var"][0]})
+        obs, _, terminated, truncated, info = env.step(int(action[0]))
+        actions.append(int(action[0]))
+        states.append(info["state"])
+        done = terminated or truncated
+    record = EpisodeRecord(
+        robot_position=np.array([s["robot_position"] for s in states]),
+        pedestrian_position=np.array([s["pedestrian_position"] for s in states]),
+        robot_goal=states[0]["robot_goal"], pedestrian_goal=states[0]["pedestrian_goal"],
+        robot_radius=float(states[0]["robot_radius"]), pedestrian_radius=float(states[0]["pedestrian_radius"]),
+        actions=np.array(actions), collision=bool(info["collision"]), goal_reached=bool(info["goal_reached"]),
+        timeout=bool(info["timeout"]), dt=env_config.dt,
+    )  # fmt: skip
+    return record, steps
+
+
+def _choose(aware, unaware, weights_aware, weights_unaware, env_config):
+    first_differs = None
+    for seed in range(SEARCH):
+        a, a_steps = run_episode(aware, weights_aware, env_config, seed)
+        u, u_steps = run_episode(unaware, weights_unaware, env_config, seed)
+        if u.collision and not a.collision:
+            return (
+                seed,
+                "first noisy episode where the unaware agent collides and the aware one does not",
+                a,
+                a_steps,
+                u,
+            )
+        if first_differs is None and (a.collision, a.goal_reached) != (u.collision, u.goal_reached):
+            first_differs = (seed, a, a_steps, u)
+    if first_differs is not None:
+        seed, a, a_steps, u = first_differs
+        return seed, "no episode where only the unaware agent collides: first where outcomes differ", a, a_steps, u
+    a, a_steps = run_episode(aware, weights_aware, env_config, 0)
+    u, _ = run_episode(unaware, weights_unaware, env_config, 0)
+    return 0, f"outcomes never differ in {SEARCH} episodes: episode 0", a, a_steps, u
+
+
+def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    unaware_weights = CostWeights(0.0, weights.lambda_coll, weights.lambda_goal)
+    seed, rule, a, a_steps, u = _choose(aware, unaware, weights, unaware_weights, env_config)
+    k = int(np.argmax([s["var"].sum() for s in a_steps]))
+    step = a_steps[k]
+    state = step["state"]
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    pos, heading = state["robot_position"], state["robot_heading"]
+    var = step["var"]
+    # Colours span this step's range of variances, so that the fan shows which directions are uncertain.
+    norm = matplotlib.colors.Normalize(vmin=float(var.min()), vmax=max(float(var.max()), float(var.min()) + 1e-12))
+    cmap = plt.get_cmap("Greens")
+    for angle, v in zip(PRIMITIVE_ANGLES, var, strict=True):
+        direction = np.array([np.cos(heading + angle), np.sin(heading + angle)])
+        end = pos + 3.0 * direction
+        ax.plot([pos[0], end[0]], [pos[1], end[1]], color=cmap(0.15 + 0.85 * norm(v)), lw=3)
+    ax.add_patch(Circle(pos, state["robot_radius"], color="tab:orange", alpha=0.8, label="robot"))
+    ax.add_patch(Circle(state["pedestrian_position"], state["pedestrian_radius"], color="tab:blue", alpha=0.5,
+                        label="pedestrian (true)"))  # fmt: skip
+    observed = step["obs"][:2]  # robot frame
+    c, s_ = np.cos(heading), np.sin(heading)
+    observed_world = pos + np.array([c * observed[0] - s_ * observed[1], s_ * observed[0] + c * observed[1]])
+    ax.plot(*observed_world, "x", color="tab:blue", ms=12, mew=2, label="pedestrian (observed, noisy)")
+    ax.plot(*a.robot_goal, "*", color="tab:orange", ms=16, mec="k", label="goal")
+    fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="Var(P_coll) of the primitive")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"Regional uncertainty, aware agent, noisy observations\nseed {seed}, step {k} (largest summed variance)",
+                 fontsize=10)  # fmt: skip
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(out / "regional_uncertainty.png", dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6))
+    for ax, record, name in ((axes[0], a, "aware"), (axes[1], u, "unaware (lambda_v = 0)")):
+        outcome = "collision" if record.collision else "goal" if record.goal_reached else "timeout"
+        plot_episode(record, ax=ax, title=f"{name}: {outcome} after {record.num_steps * record.dt:.1f} s")
+    fig.suptitle(f"The same noisy episode (seed {seed}): {rule}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "trajectories.png", dpi=100)
+    plt.close(fig)
+    return {"seed": seed, "rule": rule, "step": k, "aware_collision": a.collision, "unaware_collision": u.collision}
