@@ -41,9 +41,9 @@ def runs_table(outcome: dict) -> pd.DataFrame:
     for result in outcome["results"]:
         if result["kind"] != "evaluate":
             continue
-        job = result["config"]
-        row = {"run_id": result["run_id"], "config_hash": result["key"], "seed": job["seed"],
-               "scenario": job["scenario"], "model": result["label"].split()[1]}  # fmt: skip
+        tags = result["tags"]
+        row = {"run_id": result["run_id"], "config_hash": result["key"], "seed": int(tags["seed"]),
+               "scenario": tags["scenario"], "model": tags["model"]}  # fmt: skip
         row.update({k.removeprefix("eval/"): v for k, v in result["metrics"].items()})
         rows.append(row)
     return pd.DataFrame(rows)

@@ -140,10 +140,12 @@ def run(plan_: Plan, command: str = "") -> dict[str, Any]:
     bar = tqdm(total=len(plan_.jobs), desc="sweep", unit="job", disable=not s["progress"])
     started = time.perf_counter()
     for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
+        by_key = {spec.key: spec for spec in group}
         parallel = Parallel(n_jobs=s["n_jobs"], return_as="generator_unordered", backend="loky")
         for result in parallel(delayed(execute)(spec) for spec in group):
-            spec = next(sp for sp in group if sp.key == result["key"])
-            result["run_id"] = tracker.log_job(result, spec.path, parent, _tags(spec))
+            spec = by_key[result["key"]]
+            result["tags"] = _tags(spec)
+            result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
             results[result["key"]] = result
             bar.update(1)
     bar.close()

@@ -220,7 +220,13 @@ class ExperienceSet:
         return sum(len(a) for a in self._inputs)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return tuple(np.concatenate(x) for x in (self._inputs, self._position, self._to_end, self._collided))
+        """``(inputs, position, to_end, collided)`` over all steps, in the order added."""
+        parts = (self._inputs, self._position, self._to_end, self._collided)
+        # Collapse each list to one array once, so repeated reads do not copy the whole set again.
+        for part in parts:
+            if len(part) > 1:
+                part[:] = [np.concatenate(part)]
+        return tuple(part[0] for part in parts)
 
     def labels(self, label: str, horizon: int) -> np.ndarray:
         _, _, to_end, collided = self.arrays()

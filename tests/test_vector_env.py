@@ -82,7 +82,8 @@ def test_same_step_autoreset_reports_final_observation():
     assert info["_final_obs"].tolist() == [True, False]
     # The final observation is the collision; the returned one is a fresh episode.
     assert np.hypot(*info["final_obs"][0, :2]) <= 1.0
-    assert info["episode_step"][0] == 0 or not np.array_equal(obs[0], info["final_obs"][0])
+    assert env.sim.state.steps[0] == 0 and env.sim.state.steps[1] > 0  # row 0 restarted, row 1 did not
+    assert np.hypot(*obs[0, :2]) > 1.0  # no longer in contact with the pedestrian
 
 
 def test_vector_bad_input():
