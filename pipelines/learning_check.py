@@ -2,7 +2,7 @@
 
     python -m pipelines.learning_check --cycles 20 --episodes 128 --lambda-start -500 --out results/learning_check.json
 
-Trains one session, then evaluates the untrained and the trained ensemble (lambda_v
+Trains one session (against ``--pedestrian``, RVO by default), then evaluates the untrained and the trained ensemble (lambda_v
 at the schedule's end) on ``--eval-episodes`` clean episodes, the trained one on
 noisy observations, and the trained one with lambda_v = 0. A stop-gap until the Hydra pipeline tracks such runs in MLflow.
 """
@@ -43,12 +43,13 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--class-balance", action="store_true", help="weight positives by neg/pos")
     parser.add_argument("--label", default="horizon", choices=["horizon", "episode"])
     parser.add_argument("--save", type=Path, default=None, help="write the trained ensemble here")
+    parser.add_argument("--pedestrian", default="rvo", help="pedestrian policy of training and evaluation")
     parser.add_argument("--eval-episodes", type=int, default=200)
     parser.add_argument("--out", type=Path, default=Path("results/learning_check.json"))
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     start = time.perf_counter()
-    env = EnvConfig()
+    env = EnvConfig(pedestrian=args.pedestrian)
     config = TrainConfig(num_cycles=args.cycles, episodes_per_cycle=args.episodes, train_steps_per_cycle=args.train_steps,
                          lambda_var_start=args.lambda_start, lambda_var_end=args.lambda_end, label=args.label,
                          class_balance=args.class_balance)  # fmt: skip

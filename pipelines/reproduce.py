@@ -28,6 +28,7 @@ import pandas as pd
 
 from pipelines import episode_figures, local_minima, novelty_1d, paper_results, sweep
 from pipelines.config import ROOT, ConfigError
+from pipelines.jobs import code_version
 from pipelines.tracking import git_commit
 
 #: Local-minima study sizes per budget: cycles, episodes per cycle, train steps, sessions.
@@ -102,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
 Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 
 - budget: `{args.budget}`; seeds: {args.seeds}; models: aware, unaware; scenarios: train, noise, dropped, mask_vel, mask_pos
-- code: commit `{git_commit()}`
+- code: commit `{git_commit()}`; source hash `{code_version()}` (of `safenav/` and `pipelines/`, part of every cache key:
+  a later commit with the same hash computes the same numbers)
 - MLflow: experiment `{checked.settings["experiment"]}` in `{checked.settings["tracking_uri"]}`, parent run `{outcome["parent_run_id"]}`; every row of `runs.csv` names its run
 - wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()})
 

@@ -4,10 +4,11 @@
 passes over the last-step tensor (members x samples x episodes x primitives x
 gates). This kernel computes the same numbers in one loop nest, keeping each
 LSTM cell in registers: measured 5x faster for one decision and 2-3x for 64 at
-once on one thread. It follows the torch code operation for operation, except
-that tanh and the sigmoid use a rational approximation (|error| < 3e-7, the
-float32 one of Eigen) that the compiler can vectorise; the tests check it
-against the torch path to 1e-6. Gradients need the torch path, which training uses.
+once on one thread, and 5-10 % more from skipping zero inputs (the one-hot
+action's) and from sharing one division among a cell's gates. It follows the
+torch code operation for operation, except that tanh and the sigmoid use a
+rational approximation (|error| < 3e-7, the float32 one of Eigen) that the
+compiler can vectorise; the tests check it against the torch path to 1e-6. Gradients need the torch path, which training uses.
 
 Layouts (float32, C-contiguous): ``w_ih (M, D, 4H)``, ``w_hh (M, H, 4H)``,
 ``bias (M, 4H)``, ``head_w (M, H)``, ``head_b (M,)``, gates in the order
@@ -57,6 +58,26 @@ def _sig(v):
     return np.float32(0.5) + np.float32(0.5) * _tanh(np.float32(0.5) * v)
 
 
+@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
+def _tanh_fraction(v):
+    """tanh(v) as the pair (numerator, denominator) of its rational form, before the division."""
+    v = _CLAMP if v > _CLAMP else v
+    v = -_CLAMP if v < -_CLAMP else v
+    x2 = v * v
+    p = P6
+    p = p * x2 + P5
+    p = p * x2 + P4
+    p = p * x2 + P3
+    p = p * x2 + P2
+    p = p * x2 + P1
+    p = p * x2 + P0
+    q = Q3
+    q = q * x2 + Q2
+    q = q * x2 + Q1
+    q = q * x2 + Q0
+    return p * v, q
+
+
 @njit(fastmath=True, error_model="numpy", cache=True)
 def primitive_probabilities(w_ih, w_hh, bias, head_w, head_b, hist, valid, obs, m_in, m_rec, m_out, out):
     n_members, n_in, n_gates = w_ih.shape
@@ -82,6 +103,8 @@ def primitive_probabilities(w_ih, w_hh, bias, head_w, head_b, hist, valid, obs, 
                         gates[k] = bias[m, k]
                     for d in range(n_in):
                         xd = hist[b, t, d] * m_in[m, row, d]
+                        if xd == 0:  # most of the input is the one-hot action's zeros
+                            continue
                         for k in range(n_gates):
                             gates[k] += xd * w_ih[m, d, k]
                     for j in range(hid):
@@ -102,14 +125,19 @@ def primitive_probabilities(w_ih, w_hh, bias, head_w, head_b, hist, valid, obs, 
                     hj = h[j] * m_rec[m, row, j]
                     for k in range(n_gates):
                         base[k] += hj * w_hh[m, j, k]
+                half = np.float32(0.5)
                 for u in range(n_prim):
                     mu = m_in[m, row, n_obs + u]
                     acc = head_b[m]
                     for j in range(hid):
-                        gi = base[j] + mu * w_ih[m, n_obs + u, j]
-                        gf = base[hid + j] + mu * w_ih[m, n_obs + u, hid + j]
-                        go = base[2 * hid + j] + mu * w_ih[m, n_obs + u, 2 * hid + j]
-                        gg = base[3 * hid + j] + mu * w_ih[m, n_obs + u, 3 * hid + j]
-                        cn = _sig(gf) * c[j] + _sig(gi) * _tanh(gg)
-                        acc += _sig(go) * _tanh(cn) * m_out[m, row, j] * head_w[m, j]
+                        # Each gate as a fraction p / q of tanh, with sigmoid(x) = (q + p) / 2q for
+                        # p / q = tanh(x / 2): the new cell state and output then take one division
+                        # each instead of five.
+                        pi, qi = _tanh_fraction(half * (base[j] + mu * w_ih[m, n_obs + u, j]))
+                        pf, qf = _tanh_fraction(half * (base[hid + j] + mu * w_ih[m, n_obs + u, hid + j]))
+                        po, qo = _tanh_fraction(half * (base[2 * hid + j] + mu * w_ih[m, n_obs + u, 2 * hid + j]))
+                        pg, qg = _tanh_fraction(base[3 * hid + j] + mu * w_ih[m, n_obs + u, 3 * hid + j])
+                        cn = ((qf + pf) * c[j] * qi * qg + (qi + pi) * pg * qf) / (np.float32(2) * qf * qi * qg)
+                        pc, qc = _tanh_fraction(cn)
+                        acc += (qo + po) * pc / (np.float32(2) * qo * qc) * m_out[m, row, j] * head_w[m, j]
                     out[m, s, b, u] = _sig(acc)
