@@ -18,7 +18,7 @@ import math
 import sys
 from pathlib import Path
 
-from pipelines.config import ConfigError, compose_config
+from pipelines.config import ConfigError, allows_external, check_output_location, compose_config
 
 EXIT_BAD_INPUT = 2
 METRICS = ("collision_rate", "goal_rate", "timeout_rate", "time_to_goal", "uncertainty_sum_var")
@@ -87,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     try:
         cfg = compose_config(args)
+        check_output_location(Path(str(cfg.paths.results)), "results", allows_external(cfg))
         runs = load_runs(str(cfg.tracking.uri), str(cfg.tracking.experiment))
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import inspect
 import os
+import re
+import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -22,7 +24,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 
-from safenav._config import require_int
+from safenav._config import is_finite_number, require_int
 from safenav.ensemble import EnsembleConfig
 from safenav.novelty import NOVEL_CONDITIONS, ObservationCorruption
 from safenav.pedestrians import PEDESTRIAN_POLICIES
@@ -39,6 +41,8 @@ _ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not c
 _MPC_FIELDS = ("lambda_coll", "lambda_goal", "lambda_var_start", "lambda_var_end", "lambda_var_cycles")
 _BUDGET_FIELDS = ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle")
 _TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig) if f.name not in _MPC_FIELDS + _BUDGET_FIELDS)
+#: The only modules a ``_target_`` key may name (the pipeline never instantiates one; see check_targets).
+TARGET_PREFIXES = ("safenav.", "pipelines.")
 
 
 class ConfigError(ValueError):
@@ -107,7 +111,26 @@ def compose_config(overrides: list[str]) -> DictConfig:
         raise ConfigError(_explain_hydra_error(err, overrides)) from None
     finally:
         GlobalHydra.instance().clear()
+    check_targets(OmegaConf.to_container(cfg))
     return cfg
+
+
+def check_targets(node: Any, path: str = "") -> None:
+    """ConfigError for any ``_target_`` key whose value is not a callable of this project (safenav, pipelines).
+
+    Nothing here instantiates ``_target_``; refusing foreign ones keeps a config
+    from naming, say, ``os.system`` for a later ``hydra.utils.instantiate``.
+    """
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for key, value in items:
+        where = f"{path}.{key}" if path else str(key)
+        if key == "_target_" and not (isinstance(value, str) and value.startswith(TARGET_PREFIXES)):
+            raise ConfigError(
+                f"{where}={value!r} names a callable outside the project; a _target_ must start with "
+                f"{' or '.join(repr(p) for p in TARGET_PREFIXES)} (or remove the key: the pipeline never "
+                "instantiates _target_)"
+            )
+        check_targets(value, where)
 
 
 def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
@@ -115,12 +138,28 @@ def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
     for group in GROUPS:
         if f"'{group}/" in text or f"group '{group}'" in text or f"In '{group}'" in text:
             return f"{text}. Valid options for '{group}': {', '.join(group_options(group))}."
+    nested = re.match(r"Could not override '(.+)\.([^.]+)'$", text)
+    if nested:
+        parent, leaf = nested.groups()
+        keys = _keys_of(parent)
+        if keys is not None:
+            return (f"{text}: '{parent}' has no key '{leaf}'. Keys that exist in '{parent}': {', '.join(keys)}; "
+                    f"add a new key with '+{parent}.{leaf}=value'.")  # fmt: skip
     if "not in struct" in text or "Could not override" in text or "Key '" in text:
         return (
             f"{text}. Keys that exist: {', '.join(GROUPS)} (groups, e.g. env.dt=0.2) and seed, study, n_jobs, "
             "progress; add a new key with '+key=value'. `python -m pipelines.sweep --help` lists them all."
         )
     return f"bad overrides {overrides}: {text}"
+
+
+def _keys_of(dotted: str) -> list[str] | None:
+    """The keys of the node at ``dotted`` in the default config, or None if that is no node."""
+    try:
+        node = OmegaConf.select(compose_config([]), dotted)
+    except ConfigError:
+        return None
+    return sorted(str(k) for k in node) if isinstance(node, DictConfig) else None
 
 
 @dataclass(frozen=True)
@@ -159,9 +198,14 @@ def build_job(cfg: DictConfig) -> JobConfig:
             pedestrian_kwargs=OmegaConf.to_container(cfg.pedestrian.kwargs),
         )
         ensemble = EnsembleConfig.from_dict(OmegaConf.to_container(cfg.model.ensemble))
-        aware = bool(cfg.model.uncertainty_aware)
+        aware = cfg.model.uncertainty_aware
+        if not isinstance(aware, bool):
+            raise ValueError(f"model.uncertainty_aware must be true or false, got {aware!r}")
         mpc = OmegaConf.to_container(cfg.mpc)
-        eval_lambda = float(mpc.pop("eval_lambda_var"))
+        eval_lambda = mpc.pop("eval_lambda_var")
+        if not is_finite_number(eval_lambda):
+            raise ValueError(f"mpc.eval_lambda_var must be a finite number, got {eval_lambda!r}")
+        eval_lambda = float(eval_lambda)
         if not aware:  # the baseline: lambda_v = 0 throughout, everything else equal
             mpc.update(lambda_var_start=0.0, lambda_var_end=0.0)
             eval_lambda = 0.0
@@ -181,6 +225,40 @@ def build_job(cfg: DictConfig) -> JobConfig:
         seed=seed, model=str(cfg.model.name), uncertainty_aware=aware, env=env, ensemble=ensemble, train=train,
         eval_lambda_var=eval_lambda, eval_episodes=eval_episodes, scenario=scenario, corruption=corruption,
     )  # fmt: skip
+
+
+def check_output_location(path: Path, what: str, allow_external: bool = False) -> None:
+    """ConfigError unless ``path`` lies inside the project or the system temp folder (or ``allow_external``).
+
+    Creates nothing: run it for every output location before :func:`check_writable`.
+    """
+    if allow_external:
+        return
+    resolved = Path(path).expanduser().resolve()
+    allowed = (ROOT.resolve(), Path(tempfile.gettempdir()).resolve())
+    if not any(resolved.is_relative_to(folder) for folder in allowed):
+        shown = repr(str(path)) + ("" if str(resolved) == str(path) else f" (resolved: {str(resolved)!r})")
+        raise ConfigError(f"the {what} location {shown} lies outside the project ({ROOT}) and the temp folder "
+                          f"({allowed[1]}); point it inside one of them, or allow any location (e.g. a shared "
+                          "cluster folder) with paths.allow_external=true")  # fmt: skip
+
+
+def allows_external(cfg: DictConfig) -> bool:
+    """``paths.allow_external`` of a composed config; ConfigError unless it is true or false."""
+    allow = cfg.paths.get("allow_external", False)
+    if not isinstance(allow, bool):
+        raise ConfigError(f"paths.allow_external must be true or false, got {allow!r}")
+    return allow
+
+
+def check_output_locations(cfg: DictConfig) -> None:
+    """:func:`check_output_location` for the cache, the tracking folder and the artifact root of ``cfg``."""
+    allow = allows_external(cfg)
+    check_output_location(Path(str(cfg.paths.cache)), "cache", allow)
+    folder = tracking_dir(str(cfg.tracking.uri))
+    if folder is not None:  # None: a tracking server
+        check_output_location(folder, "tracking", allow)
+    check_output_location(Path(str(cfg.tracking.artifact_root)), "MLflow artifact", allow)
 
 
 def check_writable(path: Path, what: str) -> None:

@@ -11,7 +11,14 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from pipelines.config import ConfigError, build_job, check_writable, compose_config, tracking_dir
+from pipelines.config import (
+    ConfigError,
+    build_job,
+    check_output_locations,
+    check_writable,
+    compose_config,
+    tracking_dir,
+)
 from pipelines.jobs import collect_spec, evaluate_spec, execute, resample_spec, train_spec
 
 EXIT_BAD_INPUT = 2
@@ -32,6 +39,7 @@ def _specs(kind: str, overrides: list[str]):
         specs = [collect] if kind == "collect" else [collect, resample_spec(job, cache, collect, resolved=resolved)]
     else:
         raise ValueError(f"unknown stage {kind!r}")
+    check_output_locations(cfg)  # all of them before check_writable creates a folder
     check_writable(cache, "cache")
     folder = tracking_dir(str(cfg.tracking.uri))
     if folder is not None:

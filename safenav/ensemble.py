@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safenav._config import build, require_int
+from safenav._config import build, is_finite_number, require_int
 from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
@@ -81,7 +81,7 @@ class EnsembleConfig:
         for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
             require_int(name, getattr(self, name), 1)
         require_int("history_length", self.history_length, 0)
-        if not (isinstance(self.keep_prob, int | float) and 0.0 < self.keep_prob <= 1.0):
+        if not (is_finite_number(self.keep_prob) and 0.0 < self.keep_prob <= 1.0):
             raise ValueError(f"keep_prob must lie in (0, 1] (1 = no dropout), got {self.keep_prob!r}")
         sites = tuple(self.dropout_sites)
         unknown = [s for s in sites if s not in DROPOUT_SITES]

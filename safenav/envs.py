@@ -12,7 +12,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from safenav.primitives import NUM_PRIMITIVES
-from safenav.sim import OBS_DIM, VECTOR_OPTION_KEYS, EnvConfig, Simulator, sample_episode, validate_episode_options
+from safenav.sim import (
+    OBS_DIM,
+    RESET_OPTION_KEYS,
+    VECTOR_OPTION_KEYS,
+    EnvConfig,
+    Simulator,
+    sample_episode,
+    validate_episode_options,
+)
 
 __all__ = ["PedestrianAvoidanceEnv", "PedestrianAvoidanceVectorEnv", "observation_space"]
 
@@ -207,9 +215,18 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
             return [{}] * self.num_envs
         if not isinstance(options, dict):
             raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+        unknown = sorted(set(options) - set(RESET_OPTION_KEYS))
+        if unknown:  # before any shape check, so a misspelt key is named as such
+            raise ValueError(f"unknown reset option(s) {unknown}; valid keys: {list(RESET_OPTION_KEYS)}")
         per_env: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for key, value in options.items():
-            arr = np.asarray(value)
+            try:
+                arr = np.asarray(value)
+            except ValueError:  # ragged nesting
+                shape = (2,) if key in VECTOR_OPTION_KEYS else ()
+                raise ValueError(
+                    f"reset option {key!r} must have shape {shape} or {(self.num_envs, *shape)}, got {value!r}"
+                ) from None
             # (num_envs, 2) for a vector key or (num_envs,) for a scalar key: one value per sub-env.
             batched = arr.ndim == (2 if key in VECTOR_OPTION_KEYS else 1)
             if batched and arr.shape[0] != self.num_envs:

@@ -11,13 +11,13 @@ evaluation; the uncertainty-unaware baseline uses lambda_v = 0.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from safenav._config import is_finite_number
 from safenav.ensemble import sample_mean_and_variance
 from safenav.primitives import PRIMITIVE_ANGLES
 from safenav.sim import OBS_FIELDS
@@ -38,7 +38,7 @@ class CostWeights:
     def __post_init__(self) -> None:
         for name in ("lambda_var", "lambda_coll", "lambda_goal"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value)):
+            if not is_finite_number(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
 
 
@@ -51,11 +51,11 @@ class LinearSchedule:
     num_cycles: int = 40
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.num_cycles, int) and self.num_cycles >= 1):
+        if isinstance(self.num_cycles, bool) or not (isinstance(self.num_cycles, int) and self.num_cycles >= 1):
             raise ValueError(f"schedule num_cycles must be an integer >= 1, got {self.num_cycles!r}")
         for name in ("start", "end"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"schedule {name} must be finite, got {getattr(self, name)!r}")
+            if not is_finite_number(getattr(self, name)):
+                raise ValueError(f"schedule {name} must be a finite number, got {getattr(self, name)!r}")
 
     def __call__(self, cycle: int) -> float:
         if self.num_cycles == 1:

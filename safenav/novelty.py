@@ -31,7 +31,6 @@ the (noisy) values, then masks overwrite their fields.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -39,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorObservationWrapper
 
-from safenav._config import build
+from safenav._config import build, is_finite_number
 from safenav.sim import OBS_FIELDS
 
 __all__ = [
@@ -72,17 +71,17 @@ class ObservationCorruption:
     def __post_init__(self) -> None:
         for name in ("position_noise_std", "velocity_noise_std"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+            if not (is_finite_number(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         p = self.drop_prob
-        if not (isinstance(p, int | float) and 0.0 <= p <= 1.0):
+        if not (is_finite_number(p) and 0.0 <= p <= 1.0):
             raise ValueError(f"drop_prob must lie in [0, 1], got {p!r}")
         if self.dropped_encoding not in DROPPED_ENCODINGS:
             raise ValueError(f"unknown dropped_encoding {self.dropped_encoding!r}; valid: {list(DROPPED_ENCODINGS)}")
         for name in ("mask_position", "mask_velocity"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if not (isinstance(self.mask_value, int | float) and math.isfinite(self.mask_value)):
+        if not is_finite_number(self.mask_value):
             raise ValueError(f"mask_value must be a finite number, got {self.mask_value!r}")
 
     @classmethod

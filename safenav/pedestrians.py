@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from safenav import state as S
+from safenav._config import is_finite_number
 from safenav.orca import orca_one_neighbor_scalar
 from safenav.state import BatchState
 
@@ -129,9 +130,9 @@ class RVOPedestrian(PedestrianPolicy):
     name = "rvo"
 
     def __init__(self, time_horizon: float = 5.0, radius_inflation: float = 1.05) -> None:
-        if not (np.isfinite(time_horizon) and time_horizon > 0):
+        if not (is_finite_number(time_horizon) and time_horizon > 0):
             raise ValueError(f"time_horizon must be a positive number of seconds, got {time_horizon!r}")
-        if not (np.isfinite(radius_inflation) and radius_inflation > 0):
+        if not (is_finite_number(radius_inflation) and radius_inflation > 0):
             raise ValueError(f"radius_inflation must be > 0 (1.0 = none), got {radius_inflation!r}")
         self.time_horizon = float(time_horizon)
         self.radius_inflation = float(radius_inflation)

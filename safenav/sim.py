@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from safenav import state as S
-from safenav._config import build
+from safenav._config import build, is_finite_number
 from safenav.pedestrians import PedestrianPolicy, make_pedestrian_policy
 from safenav.primitives import NUM_PRIMITIVES, PRIMITIVE_COS, PRIMITIVE_SIN
 from safenav.state import BatchState
@@ -61,7 +61,7 @@ _OBS_X = (0, 2, 5)
 
 
 def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+    if not (is_finite_number(value) and value > 0):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
@@ -69,7 +69,7 @@ def _range(name: str, value: tuple[float, float], lo: float, hi: float, unit: st
     ok = (
         isinstance(value, tuple | list)
         and len(value) == 2
-        and all(isinstance(v, int | float) and math.isfinite(v) for v in value)
+        and all(is_finite_number(v) for v in value)
         and lo <= value[0] <= value[1] <= hi
     )
     if not ok:
@@ -190,6 +190,8 @@ def validate_episode_options(options: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in options.items():
         try:
+            if np.asarray(value).dtype == np.bool_:  # True would pass as 1.0
+                raise TypeError
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"reset option {key!r} must be numeric, got {value!r}") from None
