@@ -7,6 +7,18 @@ temporary folder and renamed into place when complete, so a folder that exists
 is a finished job: re-running finds it, a killed run leaves at most a temporary
 folder behind, and changing an evaluation parameter changes only evaluation keys.
 
+What survives what:
+
+- **A killed process.** A job runs while holding an exclusive lock on
+  ``<kind>/.<key>.lock`` (``fcntl.flock``, released by the kernel when its holder
+  dies). Whoever takes the lock next removes the dead holder's temporary folders
+  and computes the job once; a second sweep that wants the same job waits for the
+  lock and then reads the finished entry, so overlapping sweeps compute each job once.
+- **Corruption.** ``result.json`` records the SHA-256 of every file of the entry
+  and of its own content. An entry whose files do not match (truncated, garbled,
+  missing) is moved aside to ``<kind>/.corrupt-<key>-<time>`` and recomputed, never
+  loaded; a model file is checked again against its entry before it is read.
+
 Jobs are plain functions of their :class:`JobSpec` (no MLflow, no global state):
 they run the same in the parent process or in a joblib worker, with one torch
 thread each, so their numbers do not depend on ``n_jobs``.
@@ -14,11 +26,15 @@ thread each, so their numbers do not depend on ``n_jobs``.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import tempfile
+import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from pathlib import Path
@@ -68,11 +84,14 @@ class JobSpec:
     keyed: dict[str, Any] = field(default_factory=dict)
     #: the whole composed config of the job, logged with it (not part of the key)
     resolved: dict[str, Any] = field(default_factory=dict, compare=False)
+    #: the code version, fixed when the job is planned, so that a worker computes the same key
+    #: even if the sources change while a sweep runs
+    code: str = field(default_factory=lambda: code_version())
 
     @property
     def key(self) -> str:
         payload = {"kind": self.kind, "config": _jsonable(self.keyed), "upstream": list(self.upstream),
-                   "code": code_version()}  # fmt: skip
+                   "code": self.code}  # fmt: skip
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
     @property
@@ -115,10 +134,72 @@ def _train_view(resolved: dict | None) -> dict:
     return {k: v for k, v in (resolved or {}).items() if k != "scenario"}
 
 
+class CorruptEntry(ValueError):
+    """A cache entry whose files do not match the checksums recorded when it was written."""
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _content_checksum(result: dict[str, Any]) -> str:
+    body = {k: v for k, v in result.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, default=float).encode()).hexdigest()
+
+
+def _read_verified(folder: Path) -> dict[str, Any]:
+    """``result.json`` of a finished entry, after checking it and every file it lists; CorruptEntry if not."""
+    try:
+        result = json.loads((folder / "result.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CorruptEntry(f"{folder}: result.json is unreadable ({err})") from None
+    if not isinstance(result, dict) or result.get("checksum") != _content_checksum(result):
+        raise CorruptEntry(f"{folder}: result.json does not match its checksum")
+    files = result.get("files")
+    if not isinstance(files, dict):
+        raise CorruptEntry(f"{folder}: result.json lists no file checksums")
+    for name, expected in files.items():
+        path = folder / name
+        if not path.is_file() or _sha256(path) != expected:
+            raise CorruptEntry(f"{folder}: {name} is missing or does not match its checksum")
+    return result
+
+
 def load_result(spec: JobSpec) -> dict[str, Any] | None:
-    """The finished job's ``result.json``, or None if it has not run."""
-    meta = spec.path / "result.json"
-    return json.loads(meta.read_text()) if meta.is_file() else None
+    """The finished job's result, or None if it has not run; CorruptEntry if its entry is damaged."""
+    if not (spec.path / "result.json").is_file() and not spec.path.exists():
+        return None
+    return _read_verified(spec.path)
+
+
+def verified_file(cache_dir: Path, kind: str, key: str, name: str) -> Path:
+    """Path of file ``name`` of a finished entry, after checking the whole entry (CorruptEntry if damaged)."""
+    folder = cache_dir / kind / key
+    if name not in _read_verified(folder).get("files", {}):
+        raise CorruptEntry(f"{folder}: no file {name!r} recorded")
+    return folder / name
+
+
+@contextlib.contextmanager
+def _job_lock(spec: JobSpec):
+    """Exclusive lock on the job's key, held while it is looked up and computed (waits for other holders)."""
+    spec.path.parent.mkdir(parents=True, exist_ok=True)
+    with (spec.path.parent / f".{spec.key}.lock").open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _quarantine(spec: JobSpec, err: CorruptEntry) -> None:
+    aside = spec.path.parent / f".corrupt-{spec.key}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+    os.rename(spec.path, aside)
+    warnings.warn(f"{err}: moved aside to {aside.name} and recomputing", stacklevel=3)
 
 
 def execute(spec: JobSpec) -> dict[str, Any]:
@@ -126,27 +207,50 @@ def execute(spec: JobSpec) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)  # the same arithmetic in any process, whatever n_jobs is
-    done = load_result(spec)
-    if done is not None:
-        return {**done, "cached": True}
-    spec.path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{spec.key}-", dir=spec.path.parent))
-    try:
-        result = _RUNNERS[spec.kind](spec, tmp)
-        result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
-                  "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
-                  "code_version": code_version(), **result}  # fmt: skip
-        (tmp / "result.json").write_text(json.dumps(result, indent=2, sort_keys=True, default=float))
+    with _job_lock(spec):
         try:
+            done = load_result(spec)
+        except CorruptEntry as err:
+            _quarantine(spec, err)
+            done = None
+        if done is not None:
+            return {**done, "cached": True}
+        # Holding the lock, any temporary folder of this key belongs to a holder that died.
+        for stale in spec.path.parent.glob(f".{spec.key}-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{spec.key}-", dir=spec.path.parent))
+        try:
+            result = _RUNNERS[spec.kind](spec, tmp)
+            result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
+                      "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
+                      "code_version": spec.code, **result}  # fmt: skip
+            result["files"] = {str(p.relative_to(tmp)): _sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()}
+            result = json.loads(json.dumps(result, default=float))  # exactly what a reader will see
+            result["checksum"] = _content_checksum(result)
+            with (tmp / "result.json").open("w") as f:
+                f.write(json.dumps(result, indent=2, sort_keys=True))
+                f.flush()
+                os.fsync(f.fileno())
             os.rename(tmp, spec.path)  # atomic: the folder appears complete or not at all
-        except OSError:
-            if load_result(spec) is None:  # not a concurrent twin that finished first
-                raise
+        except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return {**load_result(spec), "cached": False}
+            raise
+    return {**result, "cached": False}
+
+
+def execute_reporting(spec: JobSpec) -> dict[str, Any]:
+    """:func:`execute`, but a job that raises returns ``{"failed": True, "error": ...}`` instead.
+
+    The sweep logs such a job as a failed MLflow run and carries on with the jobs
+    that do not depend on it; nothing of the failed job is cached.
+    """
+    try:
+        return execute(spec)
+    except Exception as err:  # noqa: BLE001 - any job error is reported, not raised in the worker
+        return {"failed": True, "key": spec.key, "kind": spec.kind, "label": spec.label,
+                "error": f"{type(err).__name__}: {err}", "upstream": list(spec.upstream),
+                "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
+                "code_version": spec.code}  # fmt: skip
 
 
 # -- the runners: (spec, output folder) -> result dict -------------------------------------------
@@ -205,7 +309,7 @@ def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
     from safenav.training import rollout
 
     job = spec.job
-    ensemble = load_ensemble(spec.cache_dir / "train" / spec.upstream[0] / "ensemble.pt")
+    ensemble = load_ensemble(verified_file(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
     weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
     seed = _eval_seed(job)
     agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
@@ -265,7 +369,7 @@ def _run_resample(spec: JobSpec, out: Path) -> dict[str, Any]:
     from safenav.ensemble import bootstrap_indices
 
     job = spec.job
-    data = np.load(spec.cache_dir / "collect" / spec.upstream[0] / "episodes.npz")
+    data = np.load(verified_file(spec.cache_dir, "collect", spec.upstream[0], "episodes.npz"))
     steps = len(data["actions"])
     indices = bootstrap_indices(steps, job.ensemble.num_members, np.random.default_rng(job.seed))
     np.save(out / "bootstrap_indices.npy", indices)

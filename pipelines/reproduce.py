@@ -27,8 +27,8 @@ from pathlib import Path
 import pandas as pd
 
 from pipelines import episode_figures, local_minima, novelty_1d, paper_results, sweep
-from pipelines.config import ROOT, ConfigError
-from pipelines.jobs import code_version
+from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
+from pipelines.jobs import code_version, verified_file
 from pipelines.tracking import git_commit
 
 #: Local-minima study sizes per budget: cycles, episodes per cycle, train steps, sessions.
@@ -59,8 +59,10 @@ def draw_episode_figures(checked, out: Path) -> dict:
     aware, unaware = trains[("aware", 0)], trains[("unaware", 0)]
     job = aware.job
     weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
-    return episode_figures.draw(load_ensemble(aware.path / "ensemble.pt"), load_ensemble(unaware.path / "ensemble.pt"),
-                                job.env, weights, out)  # fmt: skip
+    aware_file, unaware_file = (
+        verified_file(spec.cache_dir, "train", spec.key, "ensemble.pt") for spec in (aware, unaware)
+    )
+    return episode_figures.draw(load_ensemble(aware_file), load_ensemble(unaware_file), job.env, weights, out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,12 +84,17 @@ def main(argv: list[str] | None = None) -> int:
     overrides = [f"budget={args.budget}", "model=aware,unaware", "+scenario=all", f"seed=range({args.seeds})",
                  f"study={args.study}", f"n_jobs={args.n_jobs}", *args.overrides]  # fmt: skip
     try:
+        combos = sweep.expand_overrides(overrides)
+        if combos:  # (an empty sweep: plan says so) --out first: plan creates the cache and tracking folders
+            check_output_location(args.out, "--out", allows_external(compose_config(combos[0])))
         checked = sweep.plan(overrides)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"reproduce: {len(checked.jobs)} jobs at budget '{args.budget}' ({len(checked.trains)} training sessions)")
-    outcome = sweep.run(checked, " ".join(overrides))
+    code, outcome = sweep.run_reporting(checked, " ".join(overrides))
+    if outcome is None:
+        return code
     cycles, episodes, steps, sessions = LOCAL_MINIMA[args.budget]
     lm = local_minima.main(["--cycles", str(cycles), "--episodes", str(episodes), "--train-steps", str(steps),
                             "--sessions", str(sessions), "--n-jobs", str(args.n_jobs), "--out-dir", str(args.out)])  # fmt: skip

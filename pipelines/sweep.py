@@ -36,9 +36,24 @@ from pipelines.config import (
     normalize_overrides,
     tracking_dir,
 )
-from pipelines.jobs import JobSpec, evaluate_spec, execute, train_spec
+from pipelines.jobs import JobSpec, evaluate_spec, execute_reporting, train_spec
 
 EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+class SweepFailed(RuntimeError):
+    """Some jobs of a sweep failed; the others finished, were cached and logged."""
+
+    def __init__(self, failures: list[dict[str, Any]], outcome: dict[str, Any]) -> None:
+        self.failures = failures
+        self.outcome = outcome
+        lines = [f"{len(failures)} job(s) failed (logged as FAILED MLflow runs; nothing of them was cached):"]
+        lines += [f"  {f['label']}: {f['error']} (run {f['run_id']})" for f in failures]
+        skipped = outcome.get("skipped", [])
+        if skipped:
+            lines.append(f"  {len(skipped)} evaluation(s) of failed trainings were not run")
+        super().__init__("\n".join(lines))
 
 
 @dataclass
@@ -80,7 +95,16 @@ def expand_overrides(overrides: list[str]) -> list[list[str]]:
 
 def plan(overrides: list[str]) -> Plan:
     """Compose and check every job; ConfigError before anything runs or is written."""
+    from pipelines.config import check_output_locations
+
     combos = expand_overrides(overrides)
+    if not combos:
+        empty = [o for o in overrides if not expand_overrides([o])]
+        raise ConfigError(f"the sweep is empty: {' '.join(empty)} gives no values, so there is no job to run; "
+                          "give every swept key at least one value, e.g. seed=range(3) or seed=0,1,2")  # fmt: skip
+    # Every job has the same paths (checked below), so the first one's are all of them. Checked before
+    # check_writable creates any folder: a refused location leaves nothing behind.
+    check_output_locations(compose_config(combos[0]))
     trains: dict[str, JobSpec] = {}
     evaluations: dict[str, JobSpec] = {}
     settings: dict[str, Any] = {}
@@ -97,6 +121,7 @@ def plan(overrides: list[str]) -> Plan:
             "artifact_root": str(cfg.tracking.artifact_root),
             "experiment": str(cfg.tracking.experiment),
             "cache": Path(str(cfg.paths.cache)),
+            "lock_timeout_s": cfg.tracking.get("lock_timeout_s", 30),
         }
         if settings and current != settings:
             raise ConfigError("study, n_jobs, progress, tracking and paths must be the same for every job of a sweep")
@@ -115,6 +140,12 @@ def plan(overrides: list[str]) -> Plan:
     if folder is not None:
         check_writable(folder, "tracking")
     check_writable(Path(settings["artifact_root"]), "MLflow artifact")
+    wait = settings["lock_timeout_s"]
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
+        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    from pipelines.tracking import check_store
+
+    check_store(settings["tracking_uri"], float(wait))
     return Plan(list(trains.values()), list(evaluations.values()), settings)
 
 
@@ -126,31 +157,64 @@ def _tags(spec: JobSpec) -> dict[str, str]:
 
 
 def run(plan_: Plan, command: str = "") -> dict[str, Any]:
-    """Execute a checked plan; return the parent run id and every job's result, in plan order."""
+    """Execute a checked plan; return the parent run id and every job's result, in plan order.
+
+    A job that raises is logged as a FAILED run, the jobs that do not depend on it
+    still run, and :class:`SweepFailed` is raised at the end.
+    """
     from joblib import Parallel, delayed
     from tqdm.auto import tqdm
 
     from pipelines.tracking import Tracker
 
     s = plan_.settings
-    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"])  # creates the store before workers
+    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=s["cache"])
     parent = tracker.parent_run(plan_.sweep_hash, f"sweep {command}".strip(),
                                 {"command": command[:500], "jobs": str(len(plan_.jobs))})  # fmt: skip
     results: dict[str, dict[str, Any]] = {}
+    failures: list[dict[str, Any]] = []
     bar = tqdm(total=len(plan_.jobs), desc="sweep", unit="job", disable=not s["progress"])
     started = time.perf_counter()
+    failed_keys: set[str] = set()
+    skipped: list[JobSpec] = []
     for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
-        by_key = {spec.key: spec for spec in group}
+        runnable = [spec for spec in group if not failed_keys.intersection(spec.upstream)]
+        skipped += [spec for spec in group if failed_keys.intersection(spec.upstream)]
+        by_key = {spec.key: spec for spec in runnable}
         parallel = Parallel(n_jobs=s["n_jobs"], return_as="generator_unordered", backend="loky")
-        for result in parallel(delayed(execute)(spec) for spec in group):
+        for result in parallel(delayed(execute_reporting)(spec) for spec in runnable):
             spec = by_key[result["key"]]
             result["tags"] = _tags(spec)
-            result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
-            results[result["key"]] = result
+            if result.get("failed"):
+                result["run_id"] = tracker.log_failure(result, parent, result["tags"])
+                failures.append(result)
+                failed_keys.add(spec.key)
+            else:
+                result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
+                results[result["key"]] = result
             bar.update(1)
     bar.close()
-    ordered = [results[spec.key] for spec in plan_.jobs]
-    return {"parent_run_id": parent, "results": ordered, "wall_time_s": time.perf_counter() - started}
+    ordered = [results[spec.key] for spec in plan_.jobs if spec.key in results]
+    outcome = {"parent_run_id": parent, "results": ordered, "wall_time_s": time.perf_counter() - started,
+               "skipped": [spec.label for spec in skipped]}  # fmt: skip
+    if failures:
+        raise SweepFailed(failures, outcome)
+    return outcome
+
+
+def run_reporting(plan_: Plan, command: str) -> tuple[int, dict[str, Any] | None]:
+    """:func:`run` for the command lines: (exit code, outcome), with failures printed as one clear message."""
+    from joblib.externals.loky.process_executor import TerminatedWorkerError
+
+    try:
+        return 0, run(plan_, command)
+    except SweepFailed as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILED, None
+    except TerminatedWorkerError as err:
+        print(f"error: a worker process died ({str(err).splitlines()[0]}). Every job that finished is cached "
+              "and tracked: run the same command again to resume.", file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED, None
 
 
 HELP = """\
@@ -193,7 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    outcome = run(checked, " ".join(args))
+    code, outcome = run_reporting(checked, " ".join(args))
+    if outcome is None:
+        return code
     fresh = sum(not r["cached"] for r in outcome["results"])
     print(f"{len(outcome['results'])} jobs ({fresh} computed, {len(outcome['results']) - fresh} from the cache) "
           f"in {outcome['wall_time_s']:.1f} s; MLflow parent run {outcome['parent_run_id']} "

@@ -4,16 +4,26 @@ Workers return results; the parent logs them with ``MlflowClient`` (one batch pe
 run). Runs are found again by their ``config_hash`` tag, which is the job's cache
 key: a job whose run exists is not logged twice, so re-running a finished sweep
 creates no runs, and a sweep restarted after a crash logs only what is missing.
+
+Only a FINISHED run counts as logged. Each run is created, filled and finished
+while holding a file lock on its key (next to a local store, or in the cache
+folder for a server), so two sweeps logging the same job create one run; a run
+left RUNNING by a process killed mid-way is deleted by the next one to take the
+lock and logged again. A job that failed is logged as a FAILED run with its error.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
+import sqlite3
 import subprocess
+import time
 from pathlib import Path
 from typing import Any
 
-from pipelines.config import ROOT
+from pipelines.config import ROOT, ConfigError, tracking_dir
 
 PARAM_LIMIT = 500  # MLflow's length limit for a param value
 
@@ -38,48 +48,155 @@ def flatten(config: Any, prefix: str = "") -> dict[str, str]:
     return {prefix.rstrip("."): str(config)[:PARAM_LIMIT]}
 
 
-class Tracker:
-    """One MLflow experiment (a study) in a tracking store."""
+def check_store(uri: str, wait_s: float) -> None:
+    """ConfigError if a local SQLite store is read-only or stays locked by another process for ``wait_s`` s."""
+    folder = tracking_dir(uri)
+    if folder is None or not uri.startswith("sqlite:///"):
+        return  # a server (or a file store) answers for itself
+    db = Path(uri.removeprefix("sqlite:///"))
+    if not db.exists():
+        return  # created on first use, in a folder already checked writable
+    try:
+        with db.open("ab"):
+            pass
+    except OSError as err:
+        raise ConfigError(f"the tracking store {str(db)!r} is read-only ({err.strerror}); make it writable or "
+                          "point tracking.uri at another file, e.g. tracking.uri=sqlite:////tmp/mlflow.db") from None  # fmt: skip
+    try:
+        connection = sqlite3.connect(db, timeout=wait_s)
+        try:
+            connection.execute("BEGIN IMMEDIATE")  # the write lock every logging call needs
+            connection.rollback()
+        finally:
+            connection.close()
+    except sqlite3.OperationalError as err:
+        raise ConfigError(f"the tracking store {str(db)!r} is unusable: {err} (waited {wait_s:g} s; "
+                          "tracking.lock_timeout_s sets the wait). Another process holds it locked: stop it, "
+                          "or use another store") from None  # fmt: skip
 
-    def __init__(self, uri: str, experiment: str, artifact_root: str | None = None) -> None:
+
+def _is_locked(err: Exception) -> bool:
+    return "database is locked" in str(err)
+
+
+class Tracker:
+    """One MLflow experiment (a study) in a tracking store.
+
+    ``lock_dir`` holds the file locks that serialise logging of the same job by
+    several processes: the folder of a local store by default, else this folder
+    (the cache, for a tracking server); None and a server: no locks.
+    """
+
+    def __init__(self, uri: str, experiment: str, artifact_root: str | None = None,
+                 lock_dir: Path | None = None) -> None:  # fmt: skip
         import mlflow
         from mlflow.tracking import MlflowClient
 
-        mlflow.set_tracking_uri(uri)
-        self.client = MlflowClient(tracking_uri=uri)
-        found = self.client.get_experiment_by_name(experiment)
-        if found is None:
-            location = None if artifact_root is None else Path(artifact_root, experiment).as_uri()
-            self.experiment_id = self.client.create_experiment(experiment, artifact_location=location)
-        else:
-            self.experiment_id = found.experiment_id
+        folder = tracking_dir(uri)
+        base = folder if folder is not None else lock_dir
+        self.lock_dir = None if base is None else Path(base) / ".locks"
+        # One process at a time creates the store and the experiment (a fresh SQLite file
+        # migrated by two processes at once fails; the client migrates it when it is made).
+        with self._lock("experiments"):
+            mlflow.set_tracking_uri(uri)
+            self.client = MlflowClient(tracking_uri=uri)
+            found = self._retry(self.client.get_experiment_by_name, experiment)
+            if found is None:
+                location = None if artifact_root is None else Path(artifact_root, experiment).as_uri()
+                self.experiment_id = self._retry(self.client.create_experiment, experiment, artifact_location=location)
+            else:
+                self.experiment_id = found.experiment_id
         self.commit = git_commit()
 
+    @contextlib.contextmanager
+    def _lock(self, name: str):
+        if self.lock_dir is None:
+            yield
+            return
+        self.lock_dir.mkdir(parents=True, exist_ok=True)
+        with (self.lock_dir / f"{name}.lock").open("a") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    @staticmethod
+    def _retry(fn, *args, attempts: int = 6, **kwargs):
+        """Call ``fn``, retrying with back-off while SQLite reports the database locked."""
+        for attempt in range(attempts):
+            try:
+                return fn(*args, **kwargs)
+            except Exception as err:  # noqa: BLE001 - MLflow wraps SQLAlchemy's OperationalError
+                if not _is_locked(err) or attempt == attempts - 1:
+                    raise
+                time.sleep(0.5 * 2**attempt)
+        raise AssertionError("unreachable")
+
     def find(self, config_hash: str) -> str | None:
-        runs = self.client.search_runs([self.experiment_id], filter_string=f"tags.config_hash = '{config_hash}'",
-                                       max_results=1)  # fmt: skip
-        return runs[0].info.run_id if runs else None
+        """The FINISHED run logged for ``config_hash``; deletes runs left RUNNING by a killed process.
+
+        Call with the key's lock held (the public methods do), so that a RUNNING run is
+        one nobody is still writing.
+        """
+        runs = self._retry(self.client.search_runs, [self.experiment_id],
+                           filter_string=f"tags.config_hash = '{config_hash}'", max_results=100)  # fmt: skip
+        finished = [r for r in runs if r.info.status == "FINISHED"]
+        for run in runs:
+            if run.info.status == "RUNNING":
+                self._retry(self.client.delete_run, run.info.run_id)
+        return finished[0].info.run_id if finished else None
 
     def parent_run(self, sweep_hash: str, name: str, params: dict[str, str]) -> str:
         """The sweep's parent run: found by its hash, or created."""
-        existing = self.find(sweep_hash)
-        if existing is not None:
-            return existing
-        run = self.client.create_run(self.experiment_id, run_name=name,
-                                     tags={"config_hash": sweep_hash, "kind": "sweep", "git_commit": self.commit})  # fmt: skip
+        with self._lock(f"run-{sweep_hash}"):
+            existing = self.find(sweep_hash)
+            if existing is not None:
+                return existing
+            return self._retry(self._create_parent, sweep_hash, name, params)
+
+    def _create_parent(self, sweep_hash: str, name: str, params: dict[str, str]) -> str:
         from mlflow.entities import Param
 
+        self.find(sweep_hash)  # a retry after a locked store: drop the half-made run
+        run = self.client.create_run(self.experiment_id, run_name=name,
+                                     tags={"config_hash": sweep_hash, "kind": "sweep", "git_commit": self.commit})  # fmt: skip
         self.client.log_batch(run.info.run_id, params=[Param(k, v) for k, v in params.items()])
         self.client.set_terminated(run.info.run_id)
         return run.info.run_id
 
     def log_job(self, result: dict[str, Any], job_dir: Path, parent_id: str | None, tags: dict[str, str]) -> str:
-        """One child run for a job result, unless a run with its hash exists; return the run id."""
-        existing = self.find(result["key"])
-        if existing is not None:
-            return existing
+        """One child run for a job result, unless a finished run with its hash exists; return the run id."""
+        with self._lock(f"run-{result['key']}"):
+            existing = self.find(result["key"])
+            if existing is not None:
+                return existing
+            return self._retry(self._create_job_run, result, job_dir, parent_id, tags)
+
+    def log_failure(self, result: dict[str, Any], parent_id: str | None, tags: dict[str, str]) -> str:
+        """A FAILED run for a job that raised (``result["error"]``); nothing is cached for it."""
+        from mlflow.entities import Param
+
+        all_tags = {"config_hash": result["key"], "kind": result["kind"], "git_commit": self.commit,
+                    "code_version": result["code_version"], "error": result["error"][:5000], **tags}  # fmt: skip
+        if parent_id is not None:
+            all_tags["mlflow.parentRunId"] = parent_id
+        with self._lock(f"run-{result['key']}"):
+            run = self._retry(self.client.create_run, self.experiment_id, run_name=result["label"], tags=all_tags)
+            run_id = run.info.run_id
+            params = [Param(k, v) for k, v in flatten(result.get("resolved") or result["config"]).items()]
+            for start in range(0, len(params), 100):
+                self._retry(self.client.log_batch, run_id, params=params[start : start + 100])
+            self._retry(self.client.log_text, run_id, result["error"], "error.txt")
+            self._retry(self.client.set_terminated, run_id, status="FAILED")
+        return run_id
+
+    def _create_job_run(
+        self, result: dict[str, Any], job_dir: Path, parent_id: str | None, tags: dict[str, str]
+    ) -> str:
         from mlflow.entities import Metric, Param
 
+        self.find(result["key"])  # a retry after a locked store: drop the half-made run
         all_tags = {"config_hash": result["key"], "kind": result["kind"], "git_commit": self.commit,
                     "code_version": result["code_version"], "upstream": ",".join(result["upstream"]), **tags}  # fmt: skip
         if parent_id is not None:

@@ -20,6 +20,11 @@ Choices the paper leaves open (documented here, configurable in TrainConfig):
   the goal term, and the agent loiters (0 % goals by cycle 4); unweighted, the
   same session reached the goal in 100 % of episodes from cycle 5 on.
 - **Bootstrap.** Over steps (windows), with replacement, as many as the set holds.
+- **Divergence.** A session stops with :class:`TrainingDiverged` when a cycle's
+  mean loss is not finite or exceeds ``max_loss`` (10 by default, against ln 2 =
+  0.69 for predicting 0.5 everywhere), or a weight is not finite: measured, a
+  learning rate of 1e4 gives losses of 360-2300 and weights near 1e5 without any
+  NaN, so a NaN check alone would let it through.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from safenav._config import require_int
+from safenav._config import is_finite_number, require_finite, require_int
 from safenav.agent import EnsembleAgent
 from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
 from safenav.envs import PedestrianAvoidanceVectorEnv
@@ -39,7 +44,7 @@ from safenav.mpc import CostWeights, LinearSchedule
 from safenav.novelty import CorruptObservationVector, ObservationCorruption
 from safenav.sim import EnvConfig
 
-__all__ = ["LABELS", "EpisodeBatch", "ExperienceSet", "TrainConfig", "rollout", "train_session"]
+__all__ = ["LABELS", "EpisodeBatch", "ExperienceSet", "TrainConfig", "TrainingDiverged", "rollout", "train_session"]
 
 LABELS = ("episode", "horizon")
 
@@ -62,16 +67,28 @@ class TrainConfig:
     lambda_coll: float = 25.0
     lambda_goal: float = 2.0
     class_balance: bool = False
+    #: a cycle whose mean training loss exceeds this stops the session (None: never)
+    max_loss: float | None = 10.0
 
     def __post_init__(self) -> None:
         for name in ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle", "batch_size", "label_horizon"):
             require_int(name, getattr(self, name), 1)
         if self.label not in LABELS:
             raise ValueError(f"unknown label {self.label!r}; valid: {list(LABELS)}")
-        if not (self.learning_rate > 0 and math.isfinite(self.learning_rate)):
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if not (is_finite_number(self.learning_rate) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0 and finite, got {self.learning_rate!r}")
+        for name in ("lambda_var_start", "lambda_var_end", "lambda_coll", "lambda_goal"):
+            require_finite(name, getattr(self, name))
+        if not isinstance(self.class_balance, bool):
+            raise ValueError(f"class_balance must be true or false, got {self.class_balance!r}")
+        if self.max_loss is not None and not (
+            isinstance(self.max_loss, int | float) and math.isfinite(self.max_loss) and self.max_loss > 0
+        ):
+            raise ValueError(f"max_loss must be a finite number > 0 or None, got {self.max_loss!r}")
         if self.lambda_var_cycles is not None and not (
-            isinstance(self.lambda_var_cycles, int) and self.lambda_var_cycles >= 1
+            isinstance(self.lambda_var_cycles, int)
+            and not isinstance(self.lambda_var_cycles, bool)
+            and self.lambda_var_cycles >= 1
         ):
             raise ValueError(f"lambda_var_cycles must be an integer >= 1 or None, got {self.lambda_var_cycles!r}")
 
@@ -81,6 +98,10 @@ class TrainConfig:
 
     def weights(self, lambda_var: float) -> CostWeights:
         return CostWeights(lambda_var, self.lambda_coll, self.lambda_goal)
+
+
+class TrainingDiverged(RuntimeError):
+    """A training session whose loss or weights blew up; the message says where and what to change."""
 
 
 @dataclass
@@ -284,6 +305,18 @@ def train_members(
     return float(np.mean(losses))
 
 
+def _check_divergence(ensemble: LSTMEnsemble, loss: float, cycle: int, config: TrainConfig) -> None:
+    finite = all(bool(torch.isfinite(p).all()) for p in ensemble.parameters())
+    too_big = config.max_loss is not None and loss > config.max_loss
+    if math.isfinite(loss) and finite and not too_big:
+        return
+    what = f"mean loss {loss:.4g}" if finite else f"non-finite weights (mean loss {loss:.4g})"
+    raise TrainingDiverged(
+        f"training diverged in cycle {cycle}: {what}, against ln 2 = 0.69 for predicting 0.5 everywhere "
+        f"(limit max_loss={config.max_loss}); learning_rate={config.learning_rate:g}: lower it"
+    )
+
+
 @dataclass
 class SessionResult:
     ensemble: LSTMEnsemble
@@ -326,6 +359,7 @@ def train_session(
                         options=episode_options)  # fmt: skip
         experience.add(batch)
         loss = train_members(ensemble, optimizer, experience, config, rng, generator)
+        _check_divergence(ensemble, loss, cycle, config)
         metrics = {
             **batch.metrics(),
             "loss": loss,

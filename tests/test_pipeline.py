@@ -1,16 +1,10 @@
 """The pipeline at the smoke budget: sweep, cache, resume, MLflow runs, n_jobs independence, bad input."""
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from pipelines import aggregate, sweep
-from pipelines.config import ROOT
 
 SCENARIOS = ["train", "noise", "dropped", "mask_vel", "mask_pos"]
 
@@ -104,30 +98,6 @@ def test_aggregate_writes_tables(finished_sweep):
 
     summary = pd.read_csv(out / "summary.csv")
     assert len(summary) == 5 and (summary["seeds"] == 2).all()
-
-
-def test_killed_sweep_resumes_with_every_job_once(tmp_path):
-    args = ["+scenario=all", "seed=0,1", "n_jobs=1", *store_args(tmp_path)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "pipelines.sweep", *args], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    train_dir = tmp_path / "cache" / "train"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if train_dir.is_dir() and any(not p.name.startswith(".") for p in train_dir.iterdir()):
-            break  # the first job has finished
-        time.sleep(0.2)
-    assert proc.poll() is None, "the sweep ended before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    partial = [r for r in runs(tmp_path) if r.data.tags.get("kind") != "sweep"]
-    assert len(partial) < 12
-    assert sweep.main(args) == 0
-    jobs = [r for r in runs(tmp_path) if r.data.tags.get("kind") != "sweep"]
-    hashes = [r.data.tags["config_hash"] for r in jobs]
-    assert len(jobs) == 12 and len(set(hashes)) == 12
-    leftovers = [p for p in (tmp_path / "cache").rglob(".*") if p.is_dir()]
-    assert all(p.parent.name in ("train", "evaluate") for p in leftovers)  # at most a dead temp folder
 
 
 @pytest.mark.parametrize(

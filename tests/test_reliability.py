@@ -1,0 +1,357 @@
+"""What survives what: killed workers and parents, damaged cache entries, locked stores, two sweeps at once,
+determinism, divergence and safe defaults. The sweeps here run at the smoke budget.
+
+The fault-injection tests that start sweeps as separate processes and kill them carry the ``slow`` marker
+(`make test-all`); the rest run in `make test`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pipelines import sweep
+from pipelines.config import ROOT
+
+TRAIN_JOBS, EVAL_JOBS = 2, 10  # seed=0,1 x the five scenarios
+
+
+def store_args(tmp: Path) -> list[str]:
+    return [
+        f"paths.cache={tmp / 'cache'}",
+        f"paths.results={tmp / 'results'}",
+        f"tracking.uri=sqlite:///{tmp / 'mlruns' / 'mlflow.db'}",
+        f"tracking.artifact_root={tmp / 'mlruns' / 'artifacts'}",
+        "progress=false",
+        "budget=smoke",
+    ]
+
+
+def job_runs(tmp: Path, experiment: str = "default") -> list:
+    """Every run of the experiment except the sweeps' parent runs (deleted runs are not listed)."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return []
+    return [r for r in client.search_runs([exp.experiment_id], max_results=1000) if r.data.tags.get("kind") != "sweep"]
+
+
+def cache_entries(tmp: Path) -> dict[str, float]:
+    """Finished cache entries (kind/key) and the modification time of their result.json."""
+    root = tmp / "cache"
+    return {
+        f"{p.parent.parent.name}/{p.parent.name}": p.stat().st_mtime_ns
+        for p in root.glob("*/*/result.json")
+        if not p.parent.name.startswith(".")
+    }
+
+
+def assert_each_job_once(tmp: Path, jobs: int = TRAIN_JOBS + EVAL_JOBS) -> None:
+    finished = [r for r in job_runs(tmp) if r.info.status == "FINISHED"]
+    hashes = [r.data.tags["config_hash"] for r in finished]
+    assert len(hashes) == jobs and len(set(hashes)) == jobs, sorted(hashes)
+    assert all(r.info.status == "FINISHED" for r in job_runs(tmp))  # nothing left RUNNING or FAILED
+    entries = cache_entries(tmp)
+    assert len(entries) == jobs and {k.split("/")[1] for k in entries} == set(hashes)
+    temps = [p for p in (tmp / "cache").glob("*/.*") if p.is_dir()]
+    assert not temps, temps  # a dead holder's temporary folder is removed by the next holder of the lock
+
+
+def start_sweep(args: list[str], **kwargs) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "pipelines.sweep", *args], cwd=ROOT, env=env, text=True, **kwargs)
+
+
+def descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        current = todo.pop()
+        for task in Path(f"/proc/{current}/task").glob("*"):
+            try:
+                children = [int(c) for c in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            out += children
+            todo += children
+    return out
+
+
+def wait_for(predicate, timeout: float, proc: subprocess.Popen | None = None) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the sweep ended (exit {proc.returncode}) before the condition held")
+        time.sleep(0.1)
+    raise AssertionError("timed out waiting")
+
+
+def job_in_progress(tmp: Path, kind: str) -> bool:
+    folder = tmp / "cache" / kind
+    return folder.is_dir() and any(p.is_dir() and re.match(r"^\.[0-9a-f]{20}-", p.name) for p in folder.iterdir())
+
+
+# -- kill and resume --------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_sigkilled_worker_then_rerun_finishes_with_every_job_once(tmp_path):
+    # Longer trainings than smoke, so that a job is surely in progress when the worker dies.
+    args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path), "budget.num_cycles=4"]
+    proc = start_sweep(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    wait_for(lambda: job_in_progress(tmp_path, "train"), 120, proc)
+    workers = [pid for pid in descendants(proc.pid) if "loky" in Path(f"/proc/{pid}/cmdline").read_text()]
+    assert workers, "no joblib worker found"
+    for pid in workers:
+        os.kill(pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    assert "worker process died" in err and "run the same command again to resume" in err
+    before = cache_entries(tmp_path)
+    rerun = subprocess.run([sys.executable, "-m", "pipelines.sweep", *args], cwd=ROOT, capture_output=True,
+                           text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=600)  # fmt: skip
+    assert rerun.returncode == 0, rerun.stderr
+    computed = int(re.search(r"\((\d+) computed", rerun.stdout).group(1))
+    assert computed == TRAIN_JOBS + EVAL_JOBS - len(before)  # nothing that had finished ran again
+    after = cache_entries(tmp_path)
+    assert all(after[k] == t for k, t in before.items())  # finished entries were not rewritten
+    assert_each_job_once(tmp_path)
+
+
+@pytest.mark.slow
+def test_sigkilled_parent_then_rerun_finishes_with_every_job_once(tmp_path):
+    args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path)]
+    proc = start_sweep(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for(lambda: len(cache_entries(tmp_path)) >= 1, 120, proc)  # the first training has finished
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    # Its workers may still be finishing a job: the rerun must cope with them (the job locks).
+    before = cache_entries(tmp_path)
+    assert 1 <= len(before) < TRAIN_JOBS + EVAL_JOBS
+    assert sweep.main(args) == 0
+    assert all(cache_entries(tmp_path)[k] == t for k, t in before.items())
+    assert_each_job_once(tmp_path)
+
+
+def test_a_run_left_running_by_a_killed_parent_is_replaced(tmp_path):
+    """A parent killed between creating a job's MLflow run and finishing it leaves a RUNNING run behind."""
+    from pipelines.tracking import Tracker
+
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    assert sweep.main(args) == 0
+    finished = {r.data.tags["config_hash"]: r for r in job_runs(tmp_path)}
+    key, run = next(iter(finished.items()))
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "default")
+    tracker.client.delete_run(run.info.run_id)  # as if it had never been finished...
+    half = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train"})  # ...but begun
+    assert sweep.main(args) == 0
+    runs = job_runs(tmp_path)
+    assert half.info.run_id not in {r.info.run_id for r in runs}
+    assert sorted(r.data.tags["config_hash"] for r in runs) == sorted(finished)
+    assert all(r.info.status == "FINISHED" for r in runs)
+
+
+# -- corruption -------------------------------------------------------------------------------------
+
+
+def _entry(tmp: Path, kind: str) -> Path:
+    (folder,) = [p for p in (tmp / "cache" / kind).iterdir() if p.is_dir() and not p.name.startswith(".")]
+    return folder
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _garble(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def _edit_metric(path: Path) -> None:  # valid JSON, wrong content
+    result = json.loads(path.read_text())
+    result["metrics"] = {k: v + 1.0 for k, v in result["metrics"].items()}
+    path.write_text(json.dumps(result))
+
+
+@pytest.mark.parametrize(
+    "kind, name, damage",
+    [
+        ("train", "ensemble.pt", _truncate),
+        ("train", "ensemble.pt", _garble),
+        ("train", "cycles.csv", lambda p: p.unlink()),
+        ("train", "result.json", _truncate),
+        ("evaluate", "result.json", _edit_metric),
+        ("evaluate", "episodes.csv", _garble),
+    ],
+)
+def test_a_damaged_cache_entry_is_detected_and_recomputed(tmp_path, capsys, kind, name, damage):
+    args = ["scenario=noise", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    assert sweep.main(args) == 0
+    capsys.readouterr()
+    original = json.loads((_entry(tmp_path, kind) / "result.json").read_text())
+    damage(_entry(tmp_path, kind) / name)
+    with pytest.warns(UserWarning, match="moved aside"):
+        assert sweep.main(args) == 0
+    assert "(1 computed, 1 from the cache)" in capsys.readouterr().out
+    redone = json.loads((_entry(tmp_path, kind) / "result.json").read_text())
+    assert redone["metrics"] == original["metrics"] and redone["files"] == original["files"]
+    aside = list((tmp_path / "cache" / kind).glob(".corrupt-*"))
+    assert len(aside) == 1  # kept for inspection, never read again
+
+
+def test_a_model_file_damaged_after_its_check_is_not_loaded(tmp_path):
+    from pipelines.jobs import CorruptEntry, verified_file
+
+    assert sweep.main(["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]) == 0
+    entry = _entry(tmp_path, "train")
+    assert verified_file(tmp_path / "cache", "train", entry.name, "ensemble.pt") == entry / "ensemble.pt"
+    _garble(entry / "ensemble.pt")
+    with pytest.raises(CorruptEntry, match="ensemble.pt is missing or does not match its checksum"):
+        verified_file(tmp_path / "cache", "train", entry.name, "ensemble.pt")
+
+
+def test_a_truncated_model_file_gives_a_clear_error(tmp_path):
+    import torch
+
+    from safenav.ensemble import EnsembleConfig, LSTMEnsemble, load_ensemble, save_ensemble
+
+    path = tmp_path / "ensemble.pt"
+    save_ensemble(LSTMEnsemble(EnsembleConfig(), generator=torch.Generator().manual_seed(0)), path)
+    _truncate(path)
+    with pytest.raises(ValueError, match="is not a saved safenav ensemble"):
+        load_ensemble(path)
+
+
+# -- locked and read-only tracking stores -----------------------------------------------------------
+
+
+def test_a_locked_tracking_store_gives_a_clear_error(tmp_path, capsys):
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    assert sweep.main(args) == 0
+    capsys.readouterr()
+    holder = sqlite3.connect(tmp_path / "mlruns" / "mlflow.db")
+    holder.execute("BEGIN EXCLUSIVE")  # another process holding the store
+    try:
+        assert sweep.main([*args, "seed=1", "tracking.lock_timeout_s=1"]) == 2
+    finally:
+        holder.rollback()
+        holder.close()
+    err = capsys.readouterr().err
+    assert "mlflow.db' is unusable: database is locked (waited 1 s" in err and "Another process holds it" in err
+    assert len(cache_entries(tmp_path)) == 2  # nothing of seed 1 was computed
+
+
+def _immutable(path: Path, on: bool) -> bool:
+    result = subprocess.run(["chattr", "+i" if on else "-i", str(path)], capture_output=True)
+    return result.returncode == 0
+
+
+def test_a_read_only_tracking_store_gives_a_clear_error(tmp_path, capsys):
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    assert sweep.main(args) == 0
+    capsys.readouterr()
+    db = tmp_path / "mlruns" / "mlflow.db"
+    if os.geteuid() == 0:  # root writes through file modes; the immutable flag stops even root
+        if not _immutable(db, True):
+            pytest.skip("chattr +i is not available on this file system")
+    else:
+        db.chmod(0o444)
+    try:
+        assert sweep.main([*args, "seed=1"]) == 2
+    finally:
+        _immutable(db, False) if os.geteuid() == 0 else db.chmod(0o644)
+    err = capsys.readouterr().err
+    assert "mlflow.db' is read-only" in err and "tracking.uri" in err
+    assert len(cache_entries(tmp_path)) == 2
+
+
+# -- two sweeps at once -----------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_two_overlapping_sweeps_at_once_compute_each_job_once(tmp_path):
+    """seed=0,1 and seed=1,2 on one cache and one fresh store, started together: 3 trainings, 15 evaluations."""
+    base = ["+scenario=all", "n_jobs=2", *store_args(tmp_path)]
+    procs = [start_sweep([*base, seeds], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for seeds in ("seed=0,1", "seed=1,2")]  # fmt: skip
+    outputs = [p.communicate(timeout=600) for p in procs]
+    for proc, (_, err) in zip(procs, outputs, strict=True):
+        assert proc.returncode == 0, err
+        assert "database is locked" not in err
+    computed = sum(int(re.search(r"\((\d+) computed", out).group(1)) for out, _ in outputs)
+    assert computed == 3 + 15  # the shared seed's six jobs were computed by one sweep only
+    assert_each_job_once(tmp_path, jobs=3 + 15)
+
+
+# -- determinism ------------------------------------------------------------------------------------
+
+
+def _eval_metrics(tmp: Path) -> dict:
+    return {
+        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): r.data.metrics
+        for r in job_runs(tmp)
+        if r.data.tags.get("kind") == "evaluate"
+    }
+
+
+def test_the_same_study_gives_bit_identical_metrics_with_any_n_jobs(tmp_path):
+    args = ["scenario=train,noise", "seed=0,1"]
+    results = []
+    for run, n_jobs in enumerate((1, 1, 2)):
+        folder = tmp_path / f"run{run}"
+        assert sweep.main([*args, f"n_jobs={n_jobs}", *store_args(folder)]) == 0
+        results.append(_eval_metrics(folder))
+    assert len(results[0]) == 4
+    assert results[0] == results[1] == results[2]  # floats compared exactly
+    by_seed = {seed: [m for (_, s, _), m in sorted(results[0].items()) if s == seed] for seed in ("0", "1")}
+    assert by_seed["0"] != by_seed["1"]  # different seeds, different episodes and models
+
+
+# -- divergence -------------------------------------------------------------------------------------
+
+
+def test_a_diverging_training_stops_with_a_clear_message_and_a_failed_run(tmp_path, capsys):
+    args = ["scenario=noise", "seed=0", "n_jobs=1", *store_args(tmp_path), "train.learning_rate=1e4"]
+    assert sweep.main(args) == 1
+    err = capsys.readouterr().err
+    assert "1 job(s) failed" in err and "TrainingDiverged: training diverged in cycle 0" in err
+    assert "learning_rate=10000: lower it" in err and "1 evaluation(s) of failed trainings were not run" in err
+    (run,) = job_runs(tmp_path)
+    assert run.info.status == "FAILED" and "diverged" in run.data.tags["error"]
+    assert cache_entries(tmp_path) == {}  # nothing cached: a fixed rerun computes it afresh
+
+
+# -- safe defaults ----------------------------------------------------------------------------------
+
+
+def test_servers_bind_to_localhost_by_default():
+    makefile = (ROOT / "Makefile").read_text()
+    for line in makefile.splitlines():
+        if re.search(r"\bmlflow (ui|server)\b", line):
+            assert "--host 127.0.0.1" in line, line
+
+
+SOURCES = sorted([*(ROOT / "safenav").rglob("*.py"), *(ROOT / "pipelines").rglob("*.py")])
+
+
+def test_model_files_load_with_weights_only_and_yaml_loads_safely():
+    for path in SOURCES:
+        text = path.read_text()
+        for call in re.findall(r"torch\.load\([^)]*\)", text):
+            assert "weights_only=True" in call, f"{path}: {call}"
+        assert not re.search(r"yaml\.(load|unsafe_load|full_load)\(", text), path
+        assert "instantiate(" not in text, f"{path}: the pipeline never instantiates _target_"
