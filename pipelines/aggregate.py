@@ -33,9 +33,14 @@ def load_runs(uri: str, experiment: str):
     found = client.get_experiment_by_name(experiment)
     if found is None:
         raise ConfigError(f"no MLflow experiment named {experiment!r} in {uri}; run a sweep with study={experiment}")
-    runs = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate'", max_results=50_000)
-    rows = []
+    # Only finished runs count (a FAILED or half-logged one is no result), each job once.
+    runs = client.search_runs([found.experiment_id], max_results=50_000,
+                              filter_string="tags.kind = 'evaluate' and attributes.status = 'FINISHED'")  # fmt: skip
+    rows, seen = [], set()
     for run in runs:
+        if run.data.tags.get("config_hash") in seen:
+            continue
+        seen.add(run.data.tags.get("config_hash"))
         row = {
             "run_id": run.info.run_id,
             "model": run.data.tags.get("model"),

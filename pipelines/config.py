@@ -34,7 +34,7 @@ from safenav.training import TrainConfig
 ROOT = Path(__file__).resolve().parents[1]
 CONF_DIR = ROOT / "conf"
 #: Groups and what each option is.
-GROUPS = ("env", "pedestrian", "scenario", "model", "mpc", "train", "budget", "tracking", "paths")
+GROUPS = ("env", "pedestrian", "scenario", "model", "mpc", "train", "budget", "tracking", "launcher", "paths")
 SCENARIOS = tuple(NOVEL_CONDITIONS)
 _ENV_PEDESTRIAN_FIELDS = ("pedestrian", "pedestrian_kwargs")
 _ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not configurable
@@ -258,7 +258,8 @@ def check_output_locations(cfg: DictConfig) -> None:
     folder = tracking_dir(str(cfg.tracking.uri))
     if folder is not None:  # None: a tracking server
         check_output_location(folder, "tracking", allow)
-    check_output_location(Path(str(cfg.tracking.artifact_root)), "MLflow artifact", allow)
+    if cfg.tracking.artifact_root is not None:  # None: a tracking server's own artifact store
+        check_output_location(Path(str(cfg.tracking.artifact_root)), "MLflow artifact", allow)
 
 
 def check_writable(path: Path, what: str) -> None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import io
 import json
 import os
 import shutil
@@ -108,7 +109,9 @@ class JobSpec:
 
 
 def train_spec(job: JobConfig, cache_dir: Path, progress: bool = False, resolved: dict | None = None) -> JobSpec:
-    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": job.train}
+    # max_loss only decides whether a diverging session stops, never a finished session's numbers.
+    train = {k: v for k, v in asdict(job.train).items() if k != "max_loss"}
+    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": train}
     return JobSpec("train", job, cache_dir, (), progress, keyed, _train_view(resolved))
 
 
@@ -151,14 +154,20 @@ def _content_checksum(result: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True, default=float).encode()).hexdigest()
 
 
-def _read_verified(folder: Path) -> dict[str, Any]:
-    """``result.json`` of a finished entry, after checking it and every file it lists; CorruptEntry if not."""
+def _read_verified_meta(folder: Path) -> dict[str, Any]:
+    """``result.json`` of a finished entry, checked against its own checksum (not its files yet)."""
     try:
         result = json.loads((folder / "result.json").read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise CorruptEntry(f"{folder}: result.json is unreadable ({err})") from None
     if not isinstance(result, dict) or result.get("checksum") != _content_checksum(result):
         raise CorruptEntry(f"{folder}: result.json does not match its checksum")
+    return result
+
+
+def _read_verified(folder: Path) -> dict[str, Any]:
+    """``result.json`` of a finished entry, after checking it and every file it lists; CorruptEntry if not."""
+    result = _read_verified_meta(folder)
     files = result.get("files")
     if not isinstance(files, dict):
         raise CorruptEntry(f"{folder}: result.json lists no file checksums")
@@ -176,12 +185,24 @@ def load_result(spec: JobSpec) -> dict[str, Any] | None:
     return _read_verified(spec.path)
 
 
-def verified_file(cache_dir: Path, kind: str, key: str, name: str) -> Path:
-    """Path of file ``name`` of a finished entry, after checking the whole entry (CorruptEntry if damaged)."""
+def verified_bytes(cache_dir: Path, kind: str, key: str, name: str) -> bytes:
+    """The content of file ``name`` of a finished entry, read once and checked against the entry's record.
+
+    Reading and checking the same bytes means a file damaged after any earlier check
+    is never loaded; CorruptEntry if it does not match (the next sweep then recomputes
+    the entry, since its own check fails too).
+    """
     folder = cache_dir / kind / key
-    if name not in _read_verified(folder).get("files", {}):
+    expected = _read_verified_meta(folder).get("files", {}).get(name)
+    if expected is None:
         raise CorruptEntry(f"{folder}: no file {name!r} recorded")
-    return folder / name
+    try:
+        data = (folder / name).read_bytes()
+    except OSError as err:
+        raise CorruptEntry(f"{folder}: {name} is unreadable ({err})") from None
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise CorruptEntry(f"{folder}: {name} is missing or does not match its checksum")
+    return data
 
 
 @contextlib.contextmanager
@@ -231,7 +252,13 @@ def execute(spec: JobSpec) -> dict[str, Any]:
                 f.write(json.dumps(result, indent=2, sort_keys=True))
                 f.flush()
                 os.fsync(f.fileno())
-            os.rename(tmp, spec.path)  # atomic: the folder appears complete or not at all
+            try:
+                os.rename(tmp, spec.path)  # atomic: the folder appears complete or not at all
+            except OSError:
+                # A twin finished first although we held the lock (a file system that ignores
+                # flock, such as some network mounts): keep the verified entry that is there.
+                result = _read_verified(spec.path)
+                shutil.rmtree(tmp, ignore_errors=True)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -309,7 +336,7 @@ def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
     from safenav.training import rollout
 
     job = spec.job
-    ensemble = load_ensemble(verified_file(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
+    ensemble = load_ensemble(verified_bytes(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
     weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
     seed = _eval_seed(job)
     agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
@@ -369,7 +396,7 @@ def _run_resample(spec: JobSpec, out: Path) -> dict[str, Any]:
     from safenav.ensemble import bootstrap_indices
 
     job = spec.job
-    data = np.load(verified_file(spec.cache_dir, "collect", spec.upstream[0], "episodes.npz"))
+    data = np.load(io.BytesIO(verified_bytes(spec.cache_dir, "collect", spec.upstream[0], "episodes.npz")))
     steps = len(data["actions"])
     indices = bootstrap_indices(steps, job.ensemble.num_members, np.random.default_rng(job.seed))
     np.save(out / "bootstrap_indices.npy", indices)

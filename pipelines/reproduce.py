@@ -28,7 +28,7 @@ import pandas as pd
 
 from pipelines import episode_figures, local_minima, novelty_1d, paper_results, sweep
 from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
-from pipelines.jobs import code_version, verified_file
+from pipelines.jobs import code_version, verified_bytes
 from pipelines.tracking import git_commit
 
 #: Local-minima study sizes per budget: cycles, episodes per cycle, train steps, sessions.
@@ -60,7 +60,7 @@ def draw_episode_figures(checked, out: Path) -> dict:
     job = aware.job
     weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
     aware_file, unaware_file = (
-        verified_file(spec.cache_dir, "train", spec.key, "ensemble.pt") for spec in (aware, unaware)
+        verified_bytes(spec.cache_dir, "train", spec.key, "ensemble.pt") for spec in (aware, unaware)
     )
     return episode_figures.draw(load_ensemble(aware_file), load_ensemble(unaware_file), job.env, weights, out)
 

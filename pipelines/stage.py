@@ -19,7 +19,7 @@ from pipelines.config import (
     compose_config,
     tracking_dir,
 )
-from pipelines.jobs import collect_spec, evaluate_spec, execute, resample_spec, train_spec
+from pipelines.jobs import collect_spec, evaluate_spec, execute_reporting, resample_spec, train_spec
 
 EXIT_BAD_INPUT = 2
 
@@ -44,6 +44,12 @@ def _specs(kind: str, overrides: list[str]):
     folder = tracking_dir(str(cfg.tracking.uri))
     if folder is not None:
         check_writable(folder, "tracking")
+    from pipelines.tracking import check_store
+
+    wait = cfg.tracking.get("lock_timeout_s", 30)
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
+        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    check_store(str(cfg.tracking.uri), float(wait))
     return cfg, specs
 
 
@@ -60,12 +66,19 @@ def main(kind: str, argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     from pipelines.tracking import Tracker
 
-    tracker = Tracker(str(cfg.tracking.uri), str(cfg.tracking.experiment), str(cfg.tracking.artifact_root))
+    artifact_root = None if cfg.tracking.artifact_root is None else str(cfg.tracking.artifact_root)
+    tracker = Tracker(str(cfg.tracking.uri), str(cfg.tracking.experiment), artifact_root,
+                      lock_dir=Path(str(cfg.paths.cache)))  # fmt: skip
     for spec in specs:
-        result = execute(spec)
+        result = execute_reporting(spec)
         tags = {"model": spec.job.model, "seed": str(spec.job.seed)}
         if spec.kind == "evaluate":
             tags["scenario"] = str(spec.job.scenario)
+        if result.get("failed"):
+            run_id = tracker.log_failure(result, None, tags)
+            print(f"error: {spec.label} failed: {result['error']} (logged as FAILED MLflow run {run_id}; "
+                  "nothing was cached)", file=sys.stderr)  # fmt: skip
+            return 1
         run_id = tracker.log_job(result, spec.path, None, tags)
         state = "from the cache" if result["cached"] else "computed"
         metrics = ", ".join(f"{k}={v:.4g}" for k, v in result.get("metrics", {}).items())

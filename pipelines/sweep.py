@@ -14,9 +14,11 @@ run for the sweep and one child run per job.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -118,13 +120,16 @@ def plan(overrides: list[str]) -> Plan:
             "n_jobs": cfg.n_jobs,
             "progress": cfg.progress,
             "tracking_uri": str(cfg.tracking.uri),
-            "artifact_root": str(cfg.tracking.artifact_root),
+            "artifact_root": None if cfg.tracking.artifact_root is None else str(cfg.tracking.artifact_root),
             "experiment": str(cfg.tracking.experiment),
             "cache": Path(str(cfg.paths.cache)),
             "lock_timeout_s": cfg.tracking.get("lock_timeout_s", 30),
+            "launcher": OmegaConf.to_container(cfg.launcher),
         }
         if settings and current != settings:
-            raise ConfigError("study, n_jobs, progress, tracking and paths must be the same for every job of a sweep")
+            raise ConfigError(
+                "study, n_jobs, progress, tracking, launcher and paths must be the same for every job of a sweep"
+            )
         settings = current
         if isinstance(settings["n_jobs"], bool) or not isinstance(settings["n_jobs"], int) or settings["n_jobs"] == 0:
             raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {settings['n_jobs']!r}")
@@ -135,18 +140,77 @@ def plan(overrides: list[str]) -> Plan:
         trains.setdefault(train.key, train)
         evaluation = evaluate_spec(job, settings["cache"], train, resolved=resolved)
         evaluations.setdefault(evaluation.key, evaluation)
+    wait = settings["lock_timeout_s"]
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
+        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    check_launcher(settings["launcher"], settings["tracking_uri"])
     check_writable(settings["cache"], "cache")
     folder = tracking_dir(settings["tracking_uri"])
     if folder is not None:
         check_writable(folder, "tracking")
-    check_writable(Path(settings["artifact_root"]), "MLflow artifact")
-    wait = settings["lock_timeout_s"]
-    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
-        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    if settings["artifact_root"] is not None:
+        check_writable(Path(settings["artifact_root"]), "MLflow artifact")
     from pipelines.tracking import check_store
 
     check_store(settings["tracking_uri"], float(wait))
     return Plan(list(trains.values()), list(evaluations.values()), settings)
+
+
+LAUNCHERS = ("local", "dask")
+_LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
+
+
+def check_launcher(launcher: dict[str, Any], tracking_uri: str) -> None:
+    """ConfigError for an unknown launcher, a Dask launcher without a scheduler address, or a local
+    SQLite (or file) store with a cluster on another host, whose workers and users could not reach it."""
+    name = launcher.get("name")
+    if name not in LAUNCHERS:
+        raise ConfigError(f"unknown launcher {name!r}; valid: {list(LAUNCHERS)}")
+    if name == "local":
+        return
+    address = launcher.get("address")
+    match = re.fullmatch(r"(tcp|tls)://(\[[0-9a-fA-F:]+\]|[^:/\s]+):(\d+)", str(address))
+    if address is None or match is None:
+        raise ConfigError(f"launcher=dask needs the scheduler's address as launcher.address=tcp://HOST:PORT, "
+                          f"got {address!r}")  # fmt: skip
+    timeout = launcher.get("connect_timeout_s", 30)
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not 0 < timeout < float("inf"):
+        raise ConfigError(f"launcher.connect_timeout_s must be a number of seconds > 0, got {timeout!r}")
+    host = match.group(2)
+    if host not in _LOOPBACK and tracking_dir(tracking_uri) is not None:
+        raise ConfigError(
+            f"the Dask scheduler {address} is on another host, but the tracking store {tracking_uri!r} is a local "
+            "file that the cluster's machines cannot share: run an MLflow server and use tracking=server "
+            "tracking.uri=http://HOST:5000, and put paths.cache on a folder every worker mounts at the same path "
+            "(with paths.allow_external=true)"
+        )
+
+
+@contextlib.contextmanager
+def _backend(launcher: dict[str, Any], n_jobs: int):
+    """joblib's backend for the launcher, and the n_jobs to give Parallel."""
+    from joblib import parallel_config
+
+    if launcher["name"] == "local":
+        with parallel_config(backend="loky"):
+            yield n_jobs
+        return
+    from dask.distributed import Client
+
+    address = launcher["address"]
+    try:
+        client = Client(address, timeout=launcher.get("connect_timeout_s", 30), set_as_default=False)
+    except (OSError, TimeoutError) as err:
+        raise LauncherError(f"cannot reach the Dask scheduler at {address}: {err}") from None
+    try:
+        with client.as_current(), parallel_config(backend="dask"):
+            yield -1  # one job per worker thread of the cluster
+    finally:
+        client.close()
+
+
+class LauncherError(RuntimeError):
+    """The launcher cannot run jobs (e.g. the Dask scheduler does not answer)."""
 
 
 def _tags(spec: JobSpec) -> dict[str, str]:
@@ -162,7 +226,6 @@ def run(plan_: Plan, command: str = "") -> dict[str, Any]:
     A job that raises is logged as a FAILED run, the jobs that do not depend on it
     still run, and :class:`SweepFailed` is raised at the end.
     """
-    from joblib import Parallel, delayed
     from tqdm.auto import tqdm
 
     from pipelines.tracking import Tracker
@@ -177,22 +240,9 @@ def run(plan_: Plan, command: str = "") -> dict[str, Any]:
     started = time.perf_counter()
     failed_keys: set[str] = set()
     skipped: list[JobSpec] = []
-    for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
-        runnable = [spec for spec in group if not failed_keys.intersection(spec.upstream)]
-        skipped += [spec for spec in group if failed_keys.intersection(spec.upstream)]
-        by_key = {spec.key: spec for spec in runnable}
-        parallel = Parallel(n_jobs=s["n_jobs"], return_as="generator_unordered", backend="loky")
-        for result in parallel(delayed(execute_reporting)(spec) for spec in runnable):
-            spec = by_key[result["key"]]
-            result["tags"] = _tags(spec)
-            if result.get("failed"):
-                result["run_id"] = tracker.log_failure(result, parent, result["tags"])
-                failures.append(result)
-                failed_keys.add(spec.key)
-            else:
-                result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
-                results[result["key"]] = result
-            bar.update(1)
+    with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
+        for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
+            _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, bar)
     bar.close()
     ordered = [results[spec.key] for spec in plan_.jobs if spec.key in results]
     outcome = {"parent_run_id": parent, "results": ordered, "wall_time_s": time.perf_counter() - started,
@@ -202,18 +252,47 @@ def run(plan_: Plan, command: str = "") -> dict[str, Any]:
     return outcome
 
 
+def _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, bar) -> None:
+    """Run one group of independent jobs (skipping those whose upstream failed) and log each as it ends."""
+    from joblib import Parallel, delayed
+
+    runnable = [spec for spec in group if not failed_keys.intersection(spec.upstream)]
+    skipped += [spec for spec in group if failed_keys.intersection(spec.upstream)]
+    by_key = {spec.key: spec for spec in runnable}
+    parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
+    for result in parallel(delayed(execute_reporting)(spec) for spec in runnable):
+        spec = by_key[result["key"]]
+        result["tags"] = _tags(spec)
+        if result.get("failed"):
+            result["run_id"] = tracker.log_failure(result, parent, result["tags"])
+            failures.append(result)
+            failed_keys.add(spec.key)
+        else:
+            result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
+            results[result["key"]] = result
+        bar.update(1)
+
+
 def run_reporting(plan_: Plan, command: str) -> tuple[int, dict[str, Any] | None]:
     """:func:`run` for the command lines: (exit code, outcome), with failures printed as one clear message."""
     from joblib.externals.loky.process_executor import TerminatedWorkerError
+    from mlflow.exceptions import MlflowException
 
     try:
         return 0, run(plan_, command)
     except SweepFailed as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILED, None
+    except LauncherError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILED, None
     except TerminatedWorkerError as err:
         print(f"error: a worker process died ({str(err).splitlines()[0]}). Every job that finished is cached "
               "and tracked: run the same command again to resume.", file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED, None
+    except MlflowException as err:
+        print(f"error: the tracking store failed ({str(err).splitlines()[0]}). Every job that finished is "
+              "cached: run the same command again to log the rest.", file=sys.stderr)  # fmt: skip
         return EXIT_FAILED, None
 
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import os
+import socket
 import sqlite3
 import subprocess
 import time
@@ -69,7 +71,7 @@ def check_store(uri: str, wait_s: float) -> None:
             connection.rollback()
         finally:
             connection.close()
-    except sqlite3.OperationalError as err:
+    except sqlite3.DatabaseError as err:  # locked (OperationalError), or not a database at all
         raise ConfigError(f"the tracking store {str(db)!r} is unusable: {err} (waited {wait_s:g} s; "
                           "tracking.lock_timeout_s sets the wait). Another process holds it locked: stop it, "
                           "or use another store") from None  # fmt: skip
@@ -77,6 +79,25 @@ def check_store(uri: str, wait_s: float) -> None:
 
 def _is_locked(err: Exception) -> bool:
     return "database is locked" in str(err)
+
+
+_HOST = socket.gethostname()
+
+
+def _owner_is_gone(run) -> bool:
+    """True if the process that created a RUNNING run is dead (known only for runs made on this host)."""
+    host, pid = run.data.tags.get("safenav.host"), run.data.tags.get("safenav.pid")
+    if host is None or pid is None:
+        return True  # not made by this code's logging, which always tags its runs: nobody is finishing it
+    if host != _HOST:
+        return False  # another machine's process may still be writing it
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, ValueError):
+        return False
+    return int(pid) == os.getpid()  # our own half-made run (a retry): replace it
 
 
 class Tracker:
@@ -134,18 +155,21 @@ class Tracker:
         raise AssertionError("unreachable")
 
     def find(self, config_hash: str) -> str | None:
-        """The FINISHED run logged for ``config_hash``; deletes runs left RUNNING by a killed process.
+        """The FINISHED run logged for ``config_hash``; deletes runs left RUNNING by a process that died.
 
-        Call with the key's lock held (the public methods do), so that a RUNNING run is
-        one nobody is still writing.
+        A RUNNING run whose creator (tagged host and pid) still lives, or lives on
+        another host, is left alone: it may be in the middle of being logged.
         """
         runs = self._retry(self.client.search_runs, [self.experiment_id],
                            filter_string=f"tags.config_hash = '{config_hash}'", max_results=100)  # fmt: skip
         finished = [r for r in runs if r.info.status == "FINISHED"]
         for run in runs:
-            if run.info.status == "RUNNING":
+            if run.info.status == "RUNNING" and _owner_is_gone(run):
                 self._retry(self.client.delete_run, run.info.run_id)
         return finished[0].info.run_id if finished else None
+
+    def _owner_tags(self) -> dict[str, str]:
+        return {"safenav.host": _HOST, "safenav.pid": str(os.getpid())}
 
     def parent_run(self, sweep_hash: str, name: str, params: dict[str, str]) -> str:
         """The sweep's parent run: found by its hash, or created."""
@@ -160,7 +184,8 @@ class Tracker:
 
         self.find(sweep_hash)  # a retry after a locked store: drop the half-made run
         run = self.client.create_run(self.experiment_id, run_name=name,
-                                     tags={"config_hash": sweep_hash, "kind": "sweep", "git_commit": self.commit})  # fmt: skip
+                                     tags={"config_hash": sweep_hash, "kind": "sweep", "git_commit": self.commit,
+                                           **self._owner_tags()})  # fmt: skip
         self.client.log_batch(run.info.run_id, params=[Param(k, v) for k, v in params.items()])
         self.client.set_terminated(run.info.run_id)
         return run.info.run_id
@@ -178,10 +203,15 @@ class Tracker:
         from mlflow.entities import Param
 
         all_tags = {"config_hash": result["key"], "kind": result["kind"], "git_commit": self.commit,
-                    "code_version": result["code_version"], "error": result["error"][:5000], **tags}  # fmt: skip
+                    "code_version": result["code_version"], "error": result["error"][:5000], **tags,
+                    **self._owner_tags()}  # fmt: skip
         if parent_id is not None:
             all_tags["mlflow.parentRunId"] = parent_id
         with self._lock(f"run-{result['key']}"):
+            earlier = self._retry(self.client.search_runs, [self.experiment_id], max_results=100,
+                                  filter_string=f"tags.config_hash = '{result['key']}' and attributes.status = 'FAILED'")  # fmt: skip
+            for old in earlier:  # keep one record of a job's failure: the latest
+                self._retry(self.client.delete_run, old.info.run_id)
             run = self._retry(self.client.create_run, self.experiment_id, run_name=result["label"], tags=all_tags)
             run_id = run.info.run_id
             params = [Param(k, v) for k, v in flatten(result.get("resolved") or result["config"]).items()]
@@ -198,7 +228,8 @@ class Tracker:
 
         self.find(result["key"])  # a retry after a locked store: drop the half-made run
         all_tags = {"config_hash": result["key"], "kind": result["kind"], "git_commit": self.commit,
-                    "code_version": result["code_version"], "upstream": ",".join(result["upstream"]), **tags}  # fmt: skip
+                    "code_version": result["code_version"], "upstream": ",".join(result["upstream"]), **tags,
+                    **self._owner_tags()}  # fmt: skip
         if parent_id is not None:
             all_tags["mlflow.parentRunId"] = parent_id
         run = self.client.create_run(self.experiment_id, run_name=result["label"], tags=all_tags)

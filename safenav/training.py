@@ -81,9 +81,7 @@ class TrainConfig:
             require_finite(name, getattr(self, name))
         if not isinstance(self.class_balance, bool):
             raise ValueError(f"class_balance must be true or false, got {self.class_balance!r}")
-        if self.max_loss is not None and not (
-            isinstance(self.max_loss, int | float) and math.isfinite(self.max_loss) and self.max_loss > 0
-        ):
+        if self.max_loss is not None and not (is_finite_number(self.max_loss) and self.max_loss > 0):
             raise ValueError(f"max_loss must be a finite number > 0 or None, got {self.max_loss!r}")
         if self.lambda_var_cycles is not None and not (
             isinstance(self.lambda_var_cycles, int)

@@ -97,6 +97,10 @@ CASES = [
     case("sweep", ["tracking.artifact_root={outside}/artifacts"], r"the MLflow artifact location '{outside}/artifacts' " + OUTSIDE_HINT, "artifacts-outside"),
     case("sweep", ["tracking.uri=sqlite:///{outside}/mlflow.db"], r"the tracking location '{outside}' " + OUTSIDE_HINT, "tracking-outside"),
     case("sweep", ["paths.allow_external=maybe"], r"paths\.allow_external must be true or false, got 'maybe'", "allow-external-not-a-bool"),
+    case("sweep", ["tracking.lock_timeout_s=-1"], r"tracking\.lock_timeout_s must be a number of seconds >= 0, got -1", "negative-lock-timeout"),
+    case("sweep", ["launcher=dask"], r"launcher=dask needs the scheduler's address as launcher\.address=tcp://HOST:PORT, got None", "dask-without-address"),
+    case("sweep", ["launcher=dask", "launcher.address=tcp://10.1.2.3:8786"], r"the Dask scheduler tcp://10\.1\.2\.3:8786 is on another host, but the tracking store 'sqlite:///.*' is a local file", "remote-dask-with-sqlite"),
+    case("sweep", ["launcher=slurm"], r"Could not find 'launcher/slurm'\. Valid options for 'launcher': dask, local", "unknown-launcher"),
     case("sweep", ["+env._target_=os.system"], r"env\._target_='os\.system' names a callable outside the project; a _target_ must start with 'safenav\.' or 'pipelines\.'", "foreign-target"),
     # --- reproduce
     case("reproduce", ["--budget", "huge"], r"^error: unknown budget 'huge'; valid: " + BUDGETS, "unknown-budget"),

@@ -163,6 +163,21 @@ def test_a_run_left_running_by_a_killed_parent_is_replaced(tmp_path):
     assert all(r.info.status == "FINISHED" for r in runs)
 
 
+def test_a_run_being_logged_by_a_live_process_is_left_alone(tmp_path):
+    from pipelines.tracking import _HOST, Tracker
+
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    assert sweep.main(args) == 0
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "default")
+    key = next(iter({r.data.tags["config_hash"] for r in job_runs(tmp_path)}))
+    live = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train",
+                                                                   "safenav.host": _HOST, "safenav.pid": "1"})  # fmt: skip
+    assert sweep.main(args) == 0  # finds the finished run; pid 1 is alive, so its RUNNING one stays
+    statuses = sorted(r.info.status for r in job_runs(tmp_path) if r.data.tags["config_hash"] == key)
+    assert statuses == ["FINISHED", "RUNNING"]
+    assert live.info.run_id in {r.info.run_id for r in job_runs(tmp_path)}
+
+
 # -- corruption -------------------------------------------------------------------------------------
 
 
@@ -213,15 +228,18 @@ def test_a_damaged_cache_entry_is_detected_and_recomputed(tmp_path, capsys, kind
     assert len(aside) == 1  # kept for inspection, never read again
 
 
-def test_a_model_file_damaged_after_its_check_is_not_loaded(tmp_path):
-    from pipelines.jobs import CorruptEntry, verified_file
+def test_a_model_file_is_read_and_checked_in_one_go(tmp_path):
+    """The bytes an evaluation loads are the bytes that were checked: damage after any check is caught."""
+    from pipelines.jobs import CorruptEntry, verified_bytes
 
     assert sweep.main(["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]) == 0
     entry = _entry(tmp_path, "train")
-    assert verified_file(tmp_path / "cache", "train", entry.name, "ensemble.pt") == entry / "ensemble.pt"
+    assert (
+        verified_bytes(tmp_path / "cache", "train", entry.name, "ensemble.pt") == (entry / "ensemble.pt").read_bytes()
+    )
     _garble(entry / "ensemble.pt")
     with pytest.raises(CorruptEntry, match="ensemble.pt is missing or does not match its checksum"):
-        verified_file(tmp_path / "cache", "train", entry.name, "ensemble.pt")
+        verified_bytes(tmp_path / "cache", "train", entry.name, "ensemble.pt")
 
 
 def test_a_truncated_model_file_gives_a_clear_error(tmp_path):
@@ -333,6 +351,10 @@ def test_a_diverging_training_stops_with_a_clear_message_and_a_failed_run(tmp_pa
     (run,) = job_runs(tmp_path)
     assert run.info.status == "FAILED" and "diverged" in run.data.tags["error"]
     assert cache_entries(tmp_path) == {}  # nothing cached: a fixed rerun computes it afresh
+    assert not [p for p in (tmp_path / "cache").rglob(".*") if p.is_dir()]  # and no temporary folder left
+    assert sweep.main(args) == 1  # a second failure replaces the first record
+    (again,) = job_runs(tmp_path)
+    assert again.info.status == "FAILED" and again.info.run_id != run.info.run_id
 
 
 # -- safe defaults ----------------------------------------------------------------------------------
