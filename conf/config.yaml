@@ -8,6 +8,7 @@ defaults:
   - train: default
   - budget: paper
   - tracking: local
+  - launcher: local
   - paths: default
   - _self_
 
