@@ -7,6 +7,7 @@ The fault-injection tests that start sweeps as separate processes and kill them 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -87,6 +88,14 @@ def descendants(pid: int) -> list[int]:
     return out
 
 
+def kill_tree(proc: subprocess.Popen) -> None:
+    """SIGKILL a sweep and its workers if they still run (a failed test leaves nothing behind)."""
+    for pid in [*descendants(proc.pid), proc.pid] if proc.poll() is None else []:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    proc.wait()
+
+
 def wait_for(predicate, timeout: float, proc: subprocess.Popen | None = None) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -111,12 +120,16 @@ def test_sigkilled_worker_then_rerun_finishes_with_every_job_once(tmp_path):
     # Longer trainings than smoke, so that a job is surely in progress when the worker dies.
     args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path), "budget.num_cycles=4"]
     proc = start_sweep(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    wait_for(lambda: job_in_progress(tmp_path, "train"), 120, proc)
-    workers = [pid for pid in descendants(proc.pid) if "loky" in Path(f"/proc/{pid}/cmdline").read_text()]
-    assert workers, "no joblib worker found"
-    for pid in workers:
-        os.kill(pid, signal.SIGKILL)
-    _, err = proc.communicate(timeout=120)
+    try:
+        # Generous bounds: on a loaded machine the first training takes minutes.
+        wait_for(lambda: job_in_progress(tmp_path, "train"), 600, proc)
+        workers = [pid for pid in descendants(proc.pid) if "loky" in Path(f"/proc/{pid}/cmdline").read_text()]
+        assert workers, "no joblib worker found"
+        for pid in workers:
+            os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=600)
+    finally:
+        kill_tree(proc)
     assert proc.returncode == 1
     assert "worker process died" in err and "run the same command again to resume" in err
     before = cache_entries(tmp_path)
@@ -134,7 +147,11 @@ def test_sigkilled_worker_then_rerun_finishes_with_every_job_once(tmp_path):
 def test_sigkilled_parent_then_rerun_finishes_with_every_job_once(tmp_path):
     args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path)]
     proc = start_sweep(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wait_for(lambda: len(cache_entries(tmp_path)) >= 1, 120, proc)  # the first training has finished
+    try:
+        wait_for(lambda: len(cache_entries(tmp_path)) >= 1, 600, proc)  # the first training has finished
+    except AssertionError:
+        kill_tree(proc)
+        raise
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     # Its workers may still be finishing a job: the rerun must cope with them (the job locks).
@@ -306,7 +323,11 @@ def test_two_overlapping_sweeps_at_once_compute_each_job_once(tmp_path):
     base = ["+scenario=all", "n_jobs=2", *store_args(tmp_path)]
     procs = [start_sweep([*base, seeds], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for seeds in ("seed=0,1", "seed=1,2")]  # fmt: skip
-    outputs = [p.communicate(timeout=600) for p in procs]
+    try:
+        outputs = [p.communicate(timeout=1200) for p in procs]
+    finally:
+        for proc in procs:
+            kill_tree(proc)
     for proc, (_, err) in zip(procs, outputs, strict=True):
         assert proc.returncode == 0, err
         assert "database is locked" not in err
