@@ -35,30 +35,6 @@ Q3, Q2, Q1, Q0 = _Q
 
 
 @njit(fastmath=True, error_model="numpy", inline="always", cache=True)
-def _tanh(v):
-    v = _CLAMP if v > _CLAMP else v
-    v = -_CLAMP if v < -_CLAMP else v
-    x2 = v * v
-    p = P6
-    p = p * x2 + P5
-    p = p * x2 + P4
-    p = p * x2 + P3
-    p = p * x2 + P2
-    p = p * x2 + P1
-    p = p * x2 + P0
-    q = Q3
-    q = q * x2 + Q2
-    q = q * x2 + Q1
-    q = q * x2 + Q0
-    return p * v / q
-
-
-@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
-def _sig(v):
-    return np.float32(0.5) + np.float32(0.5) * _tanh(np.float32(0.5) * v)
-
-
-@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
 def _tanh_fraction(v):
     """tanh(v) as the pair (numerator, denominator) of its rational form, before the division."""
     v = _CLAMP if v > _CLAMP else v
@@ -76,6 +52,17 @@ def _tanh_fraction(v):
     q = q * x2 + Q1
     q = q * x2 + Q0
     return p * v, q
+
+
+@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
+def _tanh(v):
+    p, q = _tanh_fraction(v)
+    return p / q
+
+
+@njit(fastmath=True, error_model="numpy", inline="always", cache=True)
+def _sig(v):
+    return np.float32(0.5) + np.float32(0.5) * _tanh(np.float32(0.5) * v)
 
 
 @njit(fastmath=True, error_model="numpy", cache=True)

@@ -3,21 +3,11 @@
 from pathlib import Path
 
 import pytest
+from conftest import store_args
 
 from pipelines import aggregate, sweep
 
 SCENARIOS = ["train", "noise", "dropped", "mask_vel", "mask_pos"]
-
-
-def store_args(tmp: Path) -> list[str]:
-    return [
-        f"paths.cache={tmp / 'cache'}",
-        f"paths.results={tmp / 'results'}",
-        f"tracking.uri=sqlite:///{tmp / 'mlruns' / 'mlflow.db'}",
-        f"tracking.artifact_root={tmp / 'mlruns' / 'artifacts'}",
-        "progress=false",
-        "budget=smoke",
-    ]
 
 
 def runs(tmp: Path, experiment: str = "default"):

@@ -19,22 +19,12 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import store_args
 
 from pipelines import sweep
 from pipelines.config import ROOT
 
 TRAIN_JOBS, EVAL_JOBS = 2, 10  # seed=0,1 x the five scenarios
-
-
-def store_args(tmp: Path) -> list[str]:
-    return [
-        f"paths.cache={tmp / 'cache'}",
-        f"paths.results={tmp / 'results'}",
-        f"tracking.uri=sqlite:///{tmp / 'mlruns' / 'mlflow.db'}",
-        f"tracking.artifact_root={tmp / 'mlruns' / 'artifacts'}",
-        "progress=false",
-        "budget=smoke",
-    ]
 
 
 def job_runs(tmp: Path, experiment: str = "default") -> list:
