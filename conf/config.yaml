@@ -3,15 +3,18 @@
 defaults:
   - env: default
   - pedestrian: rvo
+  - layout: random
   - model: aware
   - mpc: paper
   - train: default
   - budget: paper
+  - novelty_1d: default
   - tracking: local
   - launcher: local
   - paths: default
   - _self_
 
+task: navigation   # navigation (train, then evaluate) or novelty_1d (the 1-D study)
 seed: 0            # training-session seed; sweep several with seed=range(20) or seed=0,3,5
 study: default     # one MLflow experiment per study
 n_jobs: -1         # joblib workers for the sweep (-1: all cores), one torch thread each

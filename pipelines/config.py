@@ -34,7 +34,10 @@ from safenav.training import TrainConfig
 ROOT = Path(__file__).resolve().parents[1]
 CONF_DIR = ROOT / "conf"
 #: Groups and what each option is.
-GROUPS = ("env", "pedestrian", "scenario", "model", "mpc", "train", "budget", "tracking", "launcher", "paths")
+GROUPS = ("env", "pedestrian", "layout", "scenario", "model", "mpc", "train", "budget", "novelty_1d", "tracking",
+          "launcher", "paths")
+#: What a job of the sweep computes: the navigation pipeline (train, then evaluate) or the 1-D novelty study.
+TASKS = ("navigation", "novelty_1d")
 SCENARIOS = tuple(NOVEL_CONDITIONS)
 _ENV_PEDESTRIAN_FIELDS = ("pedestrian", "pedestrian_kwargs")
 _ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not configurable
@@ -77,6 +80,8 @@ def register_library_defaults() -> None:
     mpc["eval_lambda_var"] = train.lambda_var_end  # evaluation holds lambda_v at the schedule's end
     cs.store(group="mpc", name="paper", node=mpc)
     cs.store(group="train", name="default", node={k: getattr(train, k) for k in _TRAIN_FIELDS})
+    # Episodes drawn at random (the paper's); conf/layout/*.yaml fix start, goal and obstacle instead.
+    cs.store(group="layout", name="random", node={"name": "random", "options": None})
 
 
 if not OmegaConf.has_resolver("project_root"):
@@ -176,12 +181,21 @@ class JobConfig:
     eval_episodes: int
     scenario: str | None
     corruption: ObservationCorruption | None
+    #: the layout's name and its reset options as sorted (key, values) pairs (None: random episodes)
+    layout: str = "random"
+    episode_options: tuple[tuple[str, tuple[float, ...]], ...] | None = None
+
+    def reset_options(self) -> dict[str, Any] | None:
+        """The layout as reset options of the environment (None: every episode drawn at random)."""
+        if self.episode_options is None:
+            return None
+        return {k: list(v) if len(v) > 1 else v[0] for k, v in self.episode_options}
 
 
-def _int(cfg: DictConfig, key: str, minimum: int) -> int:
+def _int(cfg: DictConfig, key: str, minimum: int, prefix: str = "") -> int:
     value = cfg.get(key)
     try:
-        require_int(key, value, minimum)
+        require_int(prefix + key, value, minimum)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     return value
@@ -219,12 +233,56 @@ def build_job(cfg: DictConfig) -> JobConfig:
             if "expand" in cfg.scenario:
                 raise ValueError("scenario 'all' expands only in the sweep; a single stage takes one scenario")
             corruption = ObservationCorruption.from_dict(OmegaConf.to_container(cfg.scenario.corruption))
+        layout, episode_options = _layout(cfg)
     except (ValueError, TypeError) as err:
         raise ConfigError(str(err)) from None
     return JobConfig(
         seed=seed, model=str(cfg.model.name), uncertainty_aware=aware, env=env, ensemble=ensemble, train=train,
         eval_lambda_var=eval_lambda, eval_episodes=eval_episodes, scenario=scenario, corruption=corruption,
+        layout=layout, episode_options=episode_options,
     )  # fmt: skip
+
+
+def _layout(cfg: DictConfig) -> tuple[str, tuple[tuple[str, tuple[float, ...]], ...] | None]:
+    """The layout group of ``cfg``, checked by the environment's own validation of reset options."""
+    from safenav.sim import validate_episode_options
+
+    node = cfg.get("layout")
+    if node is None or node.get("options") is None:
+        return (str(node.name) if node is not None else "random"), None
+    options = OmegaConf.to_container(node.options)
+    if not isinstance(options, dict) or not options:
+        raise ValueError(f"layout.options must be a mapping of reset options or null, got {options!r}")
+    validate_episode_options(options)  # ValueError naming the bad key or value and the valid keys
+    pairs = tuple(sorted((str(k), tuple(float(x) for x in (v if isinstance(v, list) else [v])))
+                         for k, v in options.items()))  # fmt: skip
+    return str(node.name), pairs
+
+
+@dataclass(frozen=True)
+class Novelty1DConfig:
+    """One session of the 1-D regional-novelty study (``task=novelty_1d``)."""
+
+    seed: int
+    samples: int
+    steps: int
+    dropout_samples: int
+
+
+def build_novelty_1d(cfg: DictConfig) -> Novelty1DConfig:
+    """The ``novelty_1d`` group of ``cfg`` as a checked :class:`Novelty1DConfig`; ConfigError if invalid."""
+    node = cfg.novelty_1d
+    p = "novelty_1d."
+    return Novelty1DConfig(seed=_int(cfg, "seed", 0), samples=_int(node, "samples", 2, p),
+                           steps=_int(node, "steps", 1, p), dropout_samples=_int(node, "dropout_samples", 2, p))  # fmt: skip
+
+
+def task_of(cfg: DictConfig) -> str:
+    """``task`` of a composed config; ConfigError unless it is one of :data:`TASKS`."""
+    task = cfg.get("task", "navigation")
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
+    return str(task)
 
 
 def check_output_location(path: Path, what: str, allow_external: bool = False) -> None:

@@ -2,7 +2,9 @@
 
 A job's output lives under ``<cache>/<kind>/<key>/``, where ``key`` hashes the
 job's resolved configuration, the keys of the jobs it reads, and the code version
-(a hash of the ``safenav`` and ``pipelines`` sources). It is written into a
+(a hash of the sources that compute a job's output: ``safenav`` and the pipeline
+modules in :data:`JOB_CODE`; editing a sweep driver, an aggregate or a figure
+leaves every key as it was). It is written into a
 temporary folder and renamed into place when complete, so a folder that exists
 is a finished job: re-running finds it, a killed run leaves at most a temporary
 folder behind, and changing an evaluation parameter changes only evaluation keys.
@@ -43,20 +45,23 @@ from typing import Any
 
 import numpy as np
 
-from pipelines.config import ROOT, JobConfig
+from pipelines.config import ROOT, JobConfig, Novelty1DConfig
 
-KINDS = ("collect", "resample", "train", "evaluate")
+KINDS = ("collect", "resample", "train", "evaluate", "novelty_1d")
+#: The pipeline modules whose code decides a job's output (besides all of ``safenav``): this module
+#: (the runners) and the one that turns a config into the library objects a job runs with.
+JOB_CODE = ("pipelines/jobs.py", "pipelines/config.py")
 TRAJECTORY_PNGS = 2  # episodes drawn per evaluation
 
 
 @cache
 def code_version() -> str:
-    """Hash of the library and pipeline sources: a change of code changes every key."""
+    """Hash of the code that computes jobs (``safenav`` and :data:`JOB_CODE`): changing it changes every key."""
     digest = hashlib.sha256()
-    for folder in ("safenav", "pipelines"):
-        for path in sorted((ROOT / folder).rglob("*.py")):
-            digest.update(str(path.relative_to(ROOT)).encode())
-            digest.update(path.read_bytes())
+    paths = sorted((ROOT / "safenav").rglob("*.py")) + [ROOT / name for name in JOB_CODE]
+    for path in paths:
+        digest.update(str(path.relative_to(ROOT)).encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
@@ -102,7 +107,15 @@ class JobSpec:
     @property
     def label(self) -> str:
         j = self.job
+        if self.kind == "novelty_1d":
+            return f"novelty_1d seed={j.seed}"
         parts = [self.kind, j.model, f"seed={j.seed}"]
+        if j.layout != "random":
+            parts.append(f"layout={j.layout}")
+        if self.kind in ("train", "evaluate") and j.train.lambda_var_start != j.train.lambda_var_end:
+            parts.append(f"lambda_v={j.train.lambda_var_start:g}->{j.train.lambda_var_end:g}")
+        elif self.kind in ("train", "evaluate"):
+            parts.append(f"lambda_v={j.train.lambda_var_end:g}")
         if self.kind == "evaluate":
             parts.append(f"scenario={j.scenario}")
         return " ".join(parts)
@@ -111,14 +124,23 @@ class JobSpec:
 def train_spec(job: JobConfig, cache_dir: Path, progress: bool = False, resolved: dict | None = None) -> JobSpec:
     # max_loss only decides whether a diverging session stops, never a finished session's numbers.
     train = {k: v for k, v in asdict(job.train).items() if k != "max_loss"}
-    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": train}
+    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": train,
+             "layout": job.episode_options}  # fmt: skip
     return JobSpec("train", job, cache_dir, (), progress, keyed, _train_view(resolved))
 
 
 def evaluate_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
     keyed = {"seed": job.seed, "env": job.env, "scenario": job.scenario, "corruption": job.corruption,
-             "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes}  # fmt: skip
+             "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes,
+             "layout": job.episode_options}  # fmt: skip
     return JobSpec("evaluate", job, cache_dir, (train.key,), False, keyed, resolved or {})
+
+
+def novelty_1d_spec(job: JobConfig, study: Novelty1DConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
+    """One session of the 1-D regional-novelty study; its key depends only on ``study``."""
+    keyed = asdict(study)
+    view = {k: v for k, v in (resolved or {}).items() if k in ("seed", "task", "novelty_1d", "study")}
+    return JobSpec("novelty_1d", job, cache_dir, (), False, keyed, view)
 
 
 def collect_spec(job: JobConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
@@ -301,7 +323,8 @@ def _run_train(spec: JobSpec, out: Path) -> dict[str, Any]:
             bar.update(1)
             bar.set_postfix(collisions=f"{metrics['collision_rate']:.2f}", goals=f"{metrics['goal_rate']:.2f}")
 
-    session = train_session(job.seed, job.env, job.ensemble, job.train, on_cycle=on_cycle)
+    session = train_session(job.seed, job.env, job.ensemble, job.train, on_cycle=on_cycle,
+                            episode_options=job.reset_options())  # fmt: skip
     if bar is not None:
         bar.close()
     save_ensemble(session.ensemble, out / "ensemble.pt")
@@ -341,7 +364,8 @@ def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
     seed = _eval_seed(job)
     agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption)
+    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
+                    options=job.reset_options())  # fmt: skip
     pd.DataFrame(batch.episode_table()).to_csv(out / "episodes.csv", index=False)
     _draw_trajectories(ensemble, weights, job, seed, out)
     metrics = {f"eval/{k}": v for k, v in batch.metrics().items()}
@@ -371,7 +395,7 @@ def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) 
         env = CorruptObservation(env, job.corruption)
     (out / "trajectories").mkdir()
     for k in range(TRAJECTORY_PNGS):
-        record = record_episode(env, policy, seed=seed + k)
+        record = record_episode(env, policy, seed=seed + k, options=job.reset_options())
         title = f"{job.model}, seed {job.seed}, {job.scenario}: episode {k}"
         save_episode_png(record, out / "trajectories" / f"episode_{k}.png", dpi=80, title=title)
 
@@ -404,4 +428,42 @@ def _run_resample(spec: JobSpec, out: Path) -> dict[str, Any]:
     return {"metrics": {"resample/steps": float(steps), "resample/distinct_fraction": distinct}}
 
 
-_RUNNERS = {"train": _run_train, "evaluate": _run_evaluate, "collect": _run_collect, "resample": _run_resample}
+#: Test sets of the 1-D study: pairs per side, and the obstacle bearings of its figure's curves (degrees).
+NOVELTY_TEST_PAIRS = 4000
+NOVELTY_CURVE_BEARINGS = {"train": 30.0, "novel": -30.0}
+
+
+def _run_novelty_1d(spec: JobSpec, out: Path) -> dict[str, Any]:
+    """Train the 1-D MLP ensemble on right-side obstacles; score both sides; save the figure's curves."""
+    import torch
+
+    from safenav.regional_1d import Geometry, collision_label, make_dataset, train_mlp_ensemble
+
+    study = Novelty1DConfig(**spec.keyed)
+    geometry = Geometry()
+    x, y = make_dataset(study.samples, np.random.default_rng(study.seed), "right", geometry)
+    model = train_mlp_ensemble(x, y, seed=study.seed, steps=study.steps)
+    metrics: dict[str, float] = {}
+    for name, side in (("train", "right"), ("novel", "left")):
+        xs, ys = make_dataset(NOVELTY_TEST_PAIRS, np.random.default_rng(10_000 + study.seed), side, geometry)
+        mean, var = model.mean_and_variance(xs, study.dropout_samples, torch.Generator().manual_seed(study.seed))
+        hit = ys > 0.5
+        metrics[f"novelty_1d/{name}_accuracy"] = float(((mean > 0.5) == hit).mean())
+        metrics[f"novelty_1d/{name}_mean_variance"] = float(var.mean())
+        metrics[f"novelty_1d/{name}_mean_variance_colliding"] = float(var[hit].mean()) if hit.any() else float("nan")
+        metrics[f"novelty_1d/{name}_mean_variance_free"] = float(var[~hit].mean()) if (~hit).any() else float("nan")
+    heading = np.linspace(-geometry.max_angle, geometry.max_angle, 361).astype(np.float32)
+    curves: dict[str, np.ndarray] = {"heading_rad": heading}
+    for name, bearing_deg in NOVELTY_CURVE_BEARINGS.items():
+        bearing = np.full_like(heading, np.radians(bearing_deg))
+        mean, var = model.mean_and_variance(np.stack([heading, bearing], 1), study.dropout_samples,
+                                            torch.Generator().manual_seed(1 + study.seed))  # fmt: skip
+        curves[f"{name}_bearing_deg"] = np.array(bearing_deg)
+        curves[f"{name}_mean"], curves[f"{name}_var"] = mean, var
+        curves[f"{name}_label"] = collision_label(heading, bearing, geometry).astype(np.float32)
+    np.savez(out / "curves.npz", **curves)
+    return {"metrics": metrics}
+
+
+_RUNNERS = {"train": _run_train, "evaluate": _run_evaluate, "collect": _run_collect, "resample": _run_resample,
+            "novelty_1d": _run_novelty_1d}  # fmt: skip

@@ -32,13 +32,15 @@ from pipelines.config import (
     SCENARIOS,
     ConfigError,
     build_job,
+    build_novelty_1d,
     check_writable,
     compose_config,
     group_options,
     normalize_overrides,
+    task_of,
     tracking_dir,
 )
-from pipelines.jobs import JobSpec, evaluate_spec, execute_reporting, train_spec
+from pipelines.jobs import JobSpec, evaluate_spec, execute_reporting, novelty_1d_spec, train_spec
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -111,7 +113,8 @@ def plan(overrides: list[str]) -> Plan:
     evaluations: dict[str, JobSpec] = {}
     settings: dict[str, Any] = {}
     for combo in combos:
-        if not any(o.lstrip("+").startswith("scenario=") for o in combo):
+        task = task_of(compose_config(combo))
+        if task == "navigation" and not any(o.lstrip("+").startswith("scenario=") for o in combo):
             combo = [*combo, "+scenario=train"]  # a sweep without scenarios evaluates on the training distribution
         cfg = compose_config(combo)
         job = build_job(cfg)
@@ -136,6 +139,10 @@ def plan(overrides: list[str]) -> Plan:
         if not isinstance(settings["progress"], bool):
             raise ConfigError(f"progress must be true or false, got {settings['progress']!r}")
         resolved = OmegaConf.to_container(cfg)
+        if task == "novelty_1d":  # one job per seed, no evaluation stage
+            spec = novelty_1d_spec(job, build_novelty_1d(cfg), settings["cache"], resolved=resolved)
+            trains.setdefault(spec.key, spec)
+            continue
         train = train_spec(job, settings["cache"], progress=settings["progress"], resolved=resolved)
         trains.setdefault(train.key, train)
         evaluation = evaluate_spec(job, settings["cache"], train, resolved=resolved)
@@ -214,7 +221,12 @@ class LauncherError(RuntimeError):
 
 
 def _tags(spec: JobSpec) -> dict[str, str]:
-    tags = {"model": spec.job.model, "seed": str(spec.job.seed)}
+    if spec.kind == "novelty_1d":
+        return {"task": "novelty_1d", "seed": str(spec.job.seed)}
+    train = spec.job.train
+    tags = {"model": spec.job.model, "seed": str(spec.job.seed), "layout": spec.job.layout,
+            "pedestrian": spec.job.env.pedestrian, "lambda_var_start": f"{train.lambda_var_start:g}",
+            "lambda_var_end": f"{train.lambda_var_end:g}"}  # fmt: skip
     if spec.kind == "evaluate":
         tags["scenario"] = str(spec.job.scenario)
     return tags
