@@ -34,8 +34,20 @@ from safenav.training import TrainConfig
 ROOT = Path(__file__).resolve().parents[1]
 CONF_DIR = ROOT / "conf"
 #: Groups and what each option is.
-GROUPS = ("env", "pedestrian", "layout", "scenario", "model", "mpc", "train", "budget", "novelty_1d", "tracking",
-          "launcher", "paths")
+GROUPS = (
+    "env",
+    "pedestrian",
+    "layout",
+    "scenario",
+    "model",
+    "mpc",
+    "train",
+    "budget",
+    "novelty_1d",
+    "tracking",
+    "launcher",
+    "paths",
+)
 #: What a job of the sweep computes: the navigation pipeline (train, then evaluate) or the 1-D novelty study.
 TASKS = ("navigation", "novelty_1d")
 SCENARIOS = tuple(NOVEL_CONDITIONS)
