@@ -30,11 +30,12 @@ $(TEST_STAMP): $(STAMP)
 venv: $(STAMP) ## Create or update the virtual environment (.venv)
 
 BUDGET ?= paper
-SEEDS ?= 20
+# Seeds of the Table 1 study; empty: the study file's count for the budget (20 at paper).
+SEEDS ?=
 
-reproduce: $(STAMP) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick SEEDS=3 for minutes)
+reproduce: $(STAMP) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick for minutes)
 	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
-	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) --seeds $(SEEDS)
+	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS))
 
 sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 seeds x 5 scenarios, under a minute)
 	$(BIN)/python -m pipelines.sweep budget=smoke +scenario=all seed=0,1 study=smoke

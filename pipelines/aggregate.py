@@ -15,6 +15,7 @@ are built from these in the reproduction issue.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -24,23 +25,36 @@ EXIT_BAD_INPUT = 2
 METRICS = ("collision_rate", "goal_rate", "timeout_rate", "time_to_goal", "uncertainty_sum_var")
 
 
-def load_runs(uri: str, experiment: str):
-    """One row per evaluation run of ``experiment``: model, seed, scenario, run id and eval metrics."""
-    import pandas as pd
+def finished_runs(uri: str, experiment: str, kind: str, keys: set[str] | None = None) -> list:
+    """The FINISHED runs of job ``kind`` in ``experiment``, one per config hash (only ``keys``, if given).
+
+    A FAILED or half-logged run is no result. ``keys`` (a sweep plan's job keys)
+    keeps runs of other budgets or code versions in the same experiment out.
+    """
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=uri)
     found = client.get_experiment_by_name(experiment)
     if found is None:
         raise ConfigError(f"no MLflow experiment named {experiment!r} in {uri}; run a sweep with study={experiment}")
-    # Only finished runs count (a FAILED or half-logged one is no result), each job once.
     runs = client.search_runs([found.experiment_id], max_results=50_000,
-                              filter_string="tags.kind = 'evaluate' and attributes.status = 'FINISHED'")  # fmt: skip
-    rows, seen = [], set()
+                              filter_string=f"tags.kind = '{kind}' and attributes.status = 'FINISHED'")  # fmt: skip
+    chosen, seen = [], set()
     for run in runs:
-        if run.data.tags.get("config_hash") in seen:
+        key = run.data.tags.get("config_hash")
+        if key in seen or (keys is not None and key not in keys):
             continue
-        seen.add(run.data.tags.get("config_hash"))
+        seen.add(key)
+        chosen.append(run)
+    return chosen
+
+
+def load_runs(uri: str, experiment: str, keys: set[str] | None = None):
+    """One row per evaluation run of ``experiment``: model, seed, scenario, run id and eval metrics."""
+    import pandas as pd
+
+    rows = []
+    for run in finished_runs(uri, experiment, "evaluate", keys):
         row = {
             "run_id": run.info.run_id,
             "model": run.data.tags.get("model"),
@@ -50,7 +64,45 @@ def load_runs(uri: str, experiment: str):
         }
         row.update({m: run.data.metrics.get(f"eval/{m}", math.nan) for m in METRICS})
         rows.append(row)
+    return pd.DataFrame(rows, columns=["run_id", "model", "seed", "scenario", "config_hash", *METRICS])
+
+
+def load_training_curves(uri: str, experiment: str, keys: set[str] | None = None):
+    """One row per training cycle of every training run: its tags and the cycle's logged metrics."""
+    import pandas as pd
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri)
+    rows = []
+    for run in finished_runs(uri, experiment, "train", keys):
+        tags = run.data.tags
+        history = {m: {h.step: h.value for h in client.get_metric_history(run.info.run_id, f"train/{m}")}
+                   for m in ("collision_rate", "goal_rate", "lambda_var")}  # fmt: skip
+        for cycle in sorted(history["collision_rate"]):
+            rows.append({"run_id": run.info.run_id, "seed": int(tags.get("seed", -1)), "model": tags.get("model"),
+                         "layout": tags.get("layout"), "lambda_var_start": float(tags.get("lambda_var_start", "nan")),
+                         "lambda_var_end": float(tags.get("lambda_var_end", "nan")), "cycle": cycle,
+                         **{m: history[m].get(cycle, math.nan) for m in history}})  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def load_novelty_1d(uri: str, experiment: str, keys: set[str] | None = None):
+    """(one row per 1-D novelty run with its metrics, {seed: figure curves from the run's artifact})."""
+    import mlflow.artifacts
+    import numpy as np
+    import pandas as pd
+
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    rows, curves = [], {}
+    for run in finished_runs(uri, experiment, "novelty_1d", keys):
+        seed = int(run.data.tags.get("seed", -1))
+        rows.append({"run_id": run.info.run_id, "seed": seed,
+                     **{k.removeprefix("novelty_1d/"): v for k, v in run.data.metrics.items()}})  # fmt: skip
+        local = mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="curves.npz",
+                                                    tracking_uri=uri)  # fmt: skip
+        with np.load(local) as data:
+            curves[seed] = {k: data[k] for k in data.files}
+    return pd.DataFrame(rows).sort_values("seed").reset_index(drop=True), curves
 
 
 def summarize(runs):

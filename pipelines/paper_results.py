@@ -11,8 +11,11 @@
   or FAIL by the rule stated on the line. A FAIL is reported as it is.
 
 ``runs`` is the table of :func:`pipelines.aggregate.load_runs` (one row per
-evaluation run); ``local_minima`` and ``novelty_1d`` are the JSON reports of
-those studies (or None when they were not run).
+evaluation run); ``local_minima`` that of :func:`pipelines.aggregate.load_training_curves`
+(one row per training cycle) and ``novelty_1d`` with its curves that of
+:func:`pipelines.aggregate.load_novelty_1d`, all read from the studies' MLflow runs
+(None or empty when a study was not run). Also ``local_minima.{csv,png}`` and
+``novelty_1d.{csv,png}``.
 """
 
 from __future__ import annotations
@@ -118,7 +121,7 @@ def plot_collisions(runs, path: Path) -> None:
     plt.close(fig)
 
 
-def claims(runs, table, local_minima: dict | None, novelty_1d: dict | None) -> list[str]:
+def claims(runs, table, local_minima=None, novelty_1d=None) -> list[str]:
     """One line per claim: claim | paper | ours | PASS/FAIL (rule)."""
     lines = []
 
@@ -158,35 +161,131 @@ def claims(runs, table, local_minima: dict | None, novelty_1d: dict | None) -> l
     ok = None if at[3] < 2 or ut[3] < 2 else ut[0] > at[0]
     lines.append(f"| With dropped observations the unaware agent takes longer to reach the goal | longer (text) | "
                  f"aware {_fmt(at[0])} s vs unaware {_fmt(ut[0])} s | {verdict(ok)} (unaware mean above aware) |")  # fmt: skip
-    if local_minima is not None:
-        s = local_minima["summary"]
-        c, i = s["challenging/constant"], s["challenging/increasing"]
-        ok = i["final_collision_rate_mean"] + i["final_collision_rate_ci95"] < (
-            c["final_collision_rate_mean"] - c["final_collision_rate_ci95"])  # fmt: skip
+    if local_minima is not None and not local_minima.empty:
+        s = local_minima_summary(local_minima)
+        c, i = s[("challenging", "constant")], s[("challenging", "increasing")]
+        ok = None if math.isnan(c[2]) or math.isnan(i[2]) else i[0] + i[2] < c[0] - c[2]
         lines.append(f"| Challenging case: increasing lambda_v ends with fewer collisions than constant | ~80 % vs lower (Fig. 6) | "
-                     f"constant {_fmt(c['final_collision_rate_mean'])} ± {_fmt(c['final_collision_rate_ci95'], 2)} vs "
-                     f"increasing {_fmt(i['final_collision_rate_mean'])} ± {_fmt(i['final_collision_rate_ci95'], 2)} | "
+                     f"constant {_fmt(c[0])} ± {_fmt(c[2], 2)} vs increasing {_fmt(i[0])} ± {_fmt(i[2], 2)} | "
                      f"{verdict(ok)} (95 % CIs disjoint, increasing below) |")  # fmt: skip
-        e1, e2 = s["easy/constant"], s["easy/increasing"]
-        ok = max(e1["final_collision_rate_mean"], e2["final_collision_rate_mean"]) < 0.05
+        e1, e2 = s[("easy", "constant")], s[("easy", "increasing")]
+        ok = max(e1[0], e2[0]) < 0.05
         lines.append(f"| Easy case: both schedules end near zero collisions | near zero (Fig. 6) | "
-                     f"constant {_fmt(e1['final_collision_rate_mean'])}, increasing {_fmt(e2['final_collision_rate_mean'])} | "
+                     f"constant {_fmt(e1[0])} ± {_fmt(e1[2], 2)}, increasing {_fmt(e2[0])} ± {_fmt(e2[2], 2)} | "
                      f"{verdict(ok)} (both final means < 5 %) |")  # fmt: skip
-    if novelty_1d is not None:
-        right, left = novelty_1d["right (training side)"], novelty_1d["left (novel side)"]
-        ok = left["mean_variance"] > 2 * right["mean_variance"]
-        lines.append(f"| 1-D: novel obstacles get higher uncertainty | higher (Fig. 2) | {_fmt(left['mean_variance'])} vs "
-                     f"{_fmt(right['mean_variance'])} | {verdict(ok)} (novel mean variance > 2x training) |")  # fmt: skip
-        ok = left["accuracy"] < right["accuracy"] - 0.05
+    if novelty_1d is not None and not novelty_1d.empty:
+        nv, tv = mean_ci(novelty_1d["novel_mean_variance"]), mean_ci(novelty_1d["train_mean_variance"])
+        ok = None if nv[3] < 2 else nv[0] - nv[2] > 2 * (tv[0] + tv[2])
+        lines.append(f"| 1-D: novel obstacles get higher uncertainty | higher (Fig. 2) | {_fmt(nv[0])} ± {_fmt(nv[2], 2)} vs "
+                     f"{_fmt(tv[0])} ± {_fmt(tv[2], 2)} | {verdict(ok)} (novel CI above 2x the training CI's top) |")  # fmt: skip
+        na, ta = mean_ci(novelty_1d["novel_accuracy"]), mean_ci(novelty_1d["train_accuracy"])
+        ok = None if na[3] < 2 else na[0] + na[2] < ta[0] - ta[2] - 0.05
         lines.append(f"| 1-D: the network fails to generalise to novel obstacles | fails (Fig. 2) | accuracy "
-                     f"{_fmt(left['accuracy'])} vs {_fmt(right['accuracy'])} | {verdict(ok)} (novel accuracy 5 points lower) |")  # fmt: skip
+                     f"{_fmt(na[0])} ± {_fmt(na[2], 2)} vs {_fmt(ta[0])} ± {_fmt(ta[2], 2)} | "
+                     f"{verdict(ok)} (novel accuracy 5 points below training, CIs apart) |")  # fmt: skip
     return lines
 
 
-def build(runs, local_minima: dict | None, novelty_1d: dict | None, out: Path) -> None:
+def schedule_name(row) -> str:
+    return "constant" if row["lambda_var_start"] == row["lambda_var_end"] else "increasing"
+
+
+def local_minima_summary(curves) -> dict[tuple[str, str], tuple[float, float, float, int]]:
+    """(layout, schedule) -> mean, std, 95 % CI and count over sessions of the last cycle's collision rate."""
+    last = curves[curves["cycle"] == curves["cycle"].max()]
+    out = {}
+    for layout in ("easy", "challenging"):
+        for schedule in ("constant", "increasing"):
+            sel = last[(last["layout"] == layout) & (last.apply(schedule_name, axis=1) == schedule)]
+            out[(layout, schedule)] = mean_ci(sel["collision_rate"])
+    return out
+
+
+def plot_local_minima(curves, path: Path) -> None:
+    """Fig. 6: collision rate of the training episodes per cycle, mean over sessions with 95 % CI."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import seaborn as sns
+
+    data = curves.assign(schedule=curves.apply(
+        lambda r: f"lambda_v = {r['lambda_var_end']:g} constant" if schedule_name(r) == "constant"
+        else f"lambda_v {r['lambda_var_start']:g} -> {r['lambda_var_end']:g}", axis=1))  # fmt: skip
+    sessions = data.groupby(["layout", "schedule"])["run_id"].nunique().min()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, (layout, where) in zip(axes, (("easy", 6), ("challenging", 2)), strict=True):
+        sel = data[data["layout"] == layout]
+        sns.lineplot(data=sel, x="cycle", y="collision_rate", hue="schedule", errorbar=("ci", 95), ax=ax,
+                     hue_order=sorted(data["schedule"].unique()))  # fmt: skip
+        if layout == "challenging":
+            ax.axhline(0.8, color="grey", ls=":", lw=1, label="paper: constant ends ~80 %")
+        ax.set_title(f"{layout}: static obstacle {where} m from the start, goal at 10 m")
+        ax.set_xlabel("training cycle")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("collision rate of the training episodes")
+    fig.suptitle(f"Escaping local minima: mean of {sessions} sessions per curve (band: 95 % CI)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_novelty_1d(curves: dict, runs, path: Path) -> None:
+    """Fig. 2: one session's predictions and variance against the agent's heading, known vs novel obstacle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    deg = np.degrees(curves["heading_rad"])
+    for row, (name, title) in enumerate((("train", "known obstacle (right side, seen in training)"),
+                                          ("novel", "novel obstacle (left side, never seen)"))):  # fmt: skip
+        bearing = float(curves[f"{name}_bearing_deg"])
+        mean, var, label = curves[f"{name}_mean"], curves[f"{name}_var"], curves[f"{name}_label"]
+        ax = axes[row, 0]
+        ax.fill_between(deg, 0, label, step="mid", color="tab:blue", alpha=0.15, label="true collision")
+        ax.plot(deg, mean, color="tab:red", label="E[P(collision)]")
+        std = np.sqrt(var)
+        ax.fill_between(deg, np.clip(mean - 2 * std, 0, 1), np.clip(mean + 2 * std, 0, 1), color="tab:red",
+                        alpha=0.2, label="± 2 std")  # fmt: skip
+        ax.set_ylabel("P(collision)")
+        ax.set_title(f"{title}, bearing {bearing:+g}°")
+        ax.legend(fontsize=8, loc="upper left")
+        ax = axes[row, 1]
+        ax.plot(deg, var, color="tab:green")
+        ax.axvline(bearing, color="tab:blue", ls="--", lw=1, label="obstacle bearing")
+        ax.set_ylabel("Var(P(collision))")
+        ax.set_title("uncertainty")
+        ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("agent heading (degrees, + = right)")
+    ymax = max(ax.get_ylim()[1] for ax in axes[:, 1])
+    for ax in axes[:, 1]:
+        ax.set_ylim(0, ymax)
+    tv, nv = mean_ci(runs["train_mean_variance"]), mean_ci(runs["novel_mean_variance"])
+    fig.suptitle(f"Regional novelty in 1-D: MLP ensemble trained on right-side obstacles only (curves: seed 0)\n"
+                 f"mean Var over {len(runs)} seeds and 4000 test pairs: training side {tv[0]:.3g}, "
+                 f"novel side {nv[0]:.3g}")  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+CLAIMS_HEADER = ["| claim | paper | ours (mean ± 95 % CI) | verdict (rule) |", "|---|---|---|---|"]
+
+
+def build(runs, local_minima, novelty_1d, novelty_curves: dict | None, out: Path) -> None:
+    """Every output of the paper's studies into ``out``; the side studies are skipped when None or empty."""
     out.mkdir(parents=True, exist_ok=True)
     table = table1(runs)
     write_table1(table, out)
     plot_collisions(runs, out / "collisions.png")
-    header = ["| claim | paper | ours (mean ± 95 % CI) | verdict (rule) |", "|---|---|---|---|"]
-    (out / "claims.md").write_text("\n".join(header + claims(runs, table, local_minima, novelty_1d)) + "\n")
+    if local_minima is not None and not local_minima.empty:
+        local_minima.to_csv(out / "local_minima.csv", index=False)
+        plot_local_minima(local_minima, out / "local_minima.png")
+    if novelty_1d is not None and not novelty_1d.empty:
+        novelty_1d.to_csv(out / "novelty_1d.csv", index=False)
+        plot_novelty_1d(novelty_curves[min(novelty_curves)], novelty_1d, out / "novelty_1d.png")
+    (out / "claims.md").write_text("\n".join(CLAIMS_HEADER + claims(runs, table, local_minima, novelty_1d)) + "\n")

@@ -2,13 +2,23 @@
 
     python -m pipelines.reproduce [--budget paper|quick|smoke] [--seeds 20] [--n-jobs -1] [--out results]
 
-1. One sweep, tracked in the MLflow experiment ``--study``: models aware and
-   unaware x the five scenarios x ``--seeds`` seeds at ``--budget``.
-2. The local-minima study and the 1-D novelty study (sizes by budget).
-3. From the sweep's tracked runs: ``table1.{csv,md,tex}``, ``collisions.png``,
-   ``claims.md``; from its seed-0 ensembles ``regional_uncertainty.png`` and
-   ``trajectories.png``; and ``README.md`` (command, budget, commit, experiment,
-   wall time, machine), all in ``--out`` and logged to the sweep's parent run.
+Every study is a file of ``conf/studies/`` (its sweep overrides, seeds and budget
+per size) and runs through :mod:`pipelines.sweep`, cached and tracked in its own
+MLflow experiment:
+
+- ``table1``: models aware and unaware x the five scenarios x ``--seeds`` seeds;
+- ``local_minima``: the static-obstacle layouts x a constant and the increasing lambda_v;
+- ``novelty_1d``: the 1-D regional-novelty sessions;
+- ``gentle`` and ``noncooperative``: investigations of the claims that fail, Table 1 and
+  the collision comparison with lambda_v from -500, and with a pedestrian that never yields.
+
+All studies are planned and checked before any runs. Then everything in ``--out``
+is read back from the studies' FINISHED MLflow runs (only those of this run's jobs):
+``table1.{csv,md,tex}``, ``collisions.png``, ``local_minima.{csv,png}``,
+``novelty_1d.{csv,png}``, ``claims.md``, ``runs.csv``, and per investigation a folder
+(``gentle/``, ``noncooperative/``) with its own table, figure, claims and runs; from the seed-0 ensembles ``regional_uncertainty.png``
+and ``trajectories.png``; and ``README.md`` (command, budget, commit, experiments,
+wall time, machine). The files are also logged to the ``table1`` sweep's parent run.
 
 At ``--budget paper`` this is hours of work on two cores; every finished job is
 cached, so an interrupted run continues where it stopped. Bad arguments exit 2.
@@ -20,42 +30,86 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-import pandas as pd
+import yaml
 
-from pipelines import episode_figures, local_minima, novelty_1d, paper_results, sweep
+from pipelines import episode_figures, paper_results, sweep
 from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
 from pipelines.jobs import code_version, verified_bytes
-from pipelines.tracking import git_commit
 
-#: Local-minima study sizes per budget: cycles, episodes per cycle, train steps, sessions.
-LOCAL_MINIMA = {"smoke": (2, 4, 3, 2), "quick": (6, 16, 50, 3), "paper": (12, 32, 100, 5)}
-NOVELTY_STEPS = {"smoke": 100, "quick": 800, "paper": 1500}
-
-
-def runs_table(outcome: dict) -> pd.DataFrame:
-    """One row per evaluation run of the sweep (its run id, tags and eval metrics)."""
-    rows = []
-    for result in outcome["results"]:
-        if result["kind"] != "evaluate":
-            continue
-        tags = result["tags"]
-        row = {"run_id": result["run_id"], "config_hash": result["key"], "seed": int(tags["seed"]),
-               "scenario": tags["scenario"], "model": tags["model"]}  # fmt: skip
-        row.update({k.removeprefix("eval/"): v for k, v in result["metrics"].items()})
-        rows.append(row)
-    return pd.DataFrame(rows)
+BUDGETS = ("paper", "quick", "smoke")
+STUDIES_DIR = ROOT / "conf" / "studies"
+#: The studies `make reproduce` runs, in order, and what each feeds.
+STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative")
+ROLES = ("paper", "investigation")
 
 
-def draw_episode_figures(checked, out: Path) -> dict:
+@dataclass(frozen=True)
+class Study:
+    """One study file of ``conf/studies/``."""
+
+    name: str
+    experiment: str
+    role: str
+    sweep: tuple[str, ...]
+    seeds: dict[str, int]
+    budget: dict[str, tuple[str, ...]]
+
+    def overrides(self, budget: str, seeds: int, n_jobs: int, extra: list[str]) -> list[str]:
+        """The sweep's overrides for ``budget`` (its size, the sweep, the seeds, the experiment, then ``extra``)."""
+        return [*self.budget[budget], *self.sweep, f"seed=range({seeds})", f"study={self.experiment}",
+                f"n_jobs={n_jobs}", *extra]  # fmt: skip
+
+
+def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
+    """``<folder>/<name>.yaml`` as a checked :class:`Study`; ConfigError naming the bad field."""
+    path = folder / f"{name}.yaml"
+    if not path.is_file():
+        valid = sorted(p.stem for p in folder.glob("*.yaml"))
+        raise ConfigError(f"no study {name!r} in {folder}; valid: {', '.join(valid)}")
+    data = yaml.safe_load(path.read_text())
+    fields = {"experiment", "role", "sweep", "seeds", "budget"}
+    if not isinstance(data, dict) or set(data) != fields:
+        got = sorted(data) if isinstance(data, dict) else type(data).__name__
+        raise ConfigError(f"{path}: a study has exactly the keys {sorted(fields)}, got {got}")
+    if data["role"] not in ROLES:
+        raise ConfigError(f"{path}: role {data['role']!r} is not one of {', '.join(ROLES)}")
+    for key in ("seeds", "budget"):
+        if not isinstance(data[key], dict) or set(data[key]) != set(BUDGETS):
+            raise ConfigError(f"{path}: {key} must give a value for each budget {list(BUDGETS)}, got {data[key]!r}")
+    for budget, seeds in data["seeds"].items():
+        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
+            raise ConfigError(f"{path}: seeds.{budget} must be an integer >= 2 (CIs need two), got {seeds!r}")
+    lists = [data["sweep"], *data["budget"].values()]
+    if not all(isinstance(v, list) and all(isinstance(o, str) for o in v) for v in lists):
+        raise ConfigError(f"{path}: sweep and every budget entry must be lists of override strings")
+    return Study(name, str(data["experiment"]), data["role"], tuple(data["sweep"]), dict(data["seeds"]),
+                 {k: tuple(v) for k, v in data["budget"].items()})  # fmt: skip
+
+
+def source_commit() -> str:
+    """HEAD, with ``-dirty`` if a tracked file outside ``results/`` differs from it (the run rewrites results/)."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!results"],
+                               cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def draw_episode_figures(plan: sweep.Plan, out: Path) -> dict:
     """Figs. 3-4 from the seed-0 aware and unaware ensembles of the sweep."""
     from safenav.ensemble import load_ensemble
     from safenav.mpc import CostWeights
 
-    trains = {(spec.job.model, spec.job.seed): spec for spec in checked.trains}
+    trains = {(spec.job.model, spec.job.seed): spec for spec in plan.trains}
     aware, unaware = trains[("aware", 0)], trains[("unaware", 0)]
     job = aware.job
     weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
@@ -65,73 +119,116 @@ def draw_episode_figures(checked, out: Path) -> dict:
     return episode_figures.draw(load_ensemble(aware_file), load_ensemble(unaware_file), job.env, weights, out)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", default="paper", help="smoke, quick or paper")
-    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds of the table1 study (default: its file's count for the budget, 20 at paper)")  # fmt: skip
     parser.add_argument("--n-jobs", type=int, default=-1)
-    parser.add_argument("--study", default="paper")
     parser.add_argument("--out", type=Path, default=ROOT / "results")
-    parser.add_argument("overrides", nargs="*", help="extra config overrides for the sweep (key=value)")
-    args = parser.parse_args(argv)
-    if args.budget not in LOCAL_MINIMA:
-        print(f"error: unknown budget {args.budget!r}; valid: {sorted(LOCAL_MINIMA)}", file=sys.stderr)
+    parser.add_argument("overrides", nargs="*", help="extra config overrides for every study (key=value)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.budget not in BUDGETS:
+        print(f"error: unknown budget {args.budget!r}; valid: {sorted(BUDGETS)}", file=sys.stderr)
         return 2
-    if args.seeds < 2:
+    if args.seeds is not None and args.seeds < 2:
         print(f"error: --seeds must be at least 2 (confidence intervals need two), got {args.seeds}", file=sys.stderr)
         return 2
     started = time.perf_counter()
-    overrides = [f"budget={args.budget}", "model=aware,unaware", "+scenario=all", f"seed=range({args.seeds})",
-                 f"study={args.study}", f"n_jobs={args.n_jobs}", *args.overrides]  # fmt: skip
+    commit = source_commit()  # before the run rewrites results/
+    plans: dict[str, sweep.Plan] = {}
+    commands: dict[str, str] = {}
     try:
-        combos = sweep.expand_overrides(overrides)
-        if combos:  # (an empty sweep: plan says so) --out first: plan creates the cache and tracking folders
-            check_output_location(args.out, "--out", allows_external(compose_config(combos[0])))
-        checked = sweep.plan(overrides)
+        studies = {name: load_study(name) for name in STUDY_NAMES}
+        for name, study in studies.items():
+            seeds = args.seeds if name == "table1" and args.seeds is not None else study.seeds[args.budget]
+            overrides = study.overrides(args.budget, seeds, args.n_jobs, list(args.overrides))
+            combos = sweep.expand_overrides(overrides)
+            if combos:  # (an empty sweep: plan says so) --out first: plan creates the cache and tracking folders
+                check_output_location(args.out, "--out", allows_external(compose_config(combos[0])))
+            plans[name] = sweep.plan(overrides, prepare=False)  # every study checked before anything is made
+            commands[name] = "python -m pipelines.sweep " + " ".join(overrides)
+        for plan in plans.values():
+            sweep.prepare_outputs(plan)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"reproduce: {len(checked.jobs)} jobs at budget '{args.budget}' ({len(checked.trains)} training sessions)")
-    code, outcome = sweep.run_reporting(checked, " ".join(overrides))
-    if outcome is None:
-        return code
-    cycles, episodes, steps, sessions = LOCAL_MINIMA[args.budget]
-    lm = local_minima.main(["--cycles", str(cycles), "--episodes", str(episodes), "--train-steps", str(steps),
-                            "--sessions", str(sessions), "--n-jobs", str(args.n_jobs), "--out-dir", str(args.out)])  # fmt: skip
-    n1d = novelty_1d.main(["--steps", str(NOVELTY_STEPS[args.budget]), "--out-dir", str(args.out)])
-    runs = runs_table(outcome)
-    runs.sort_values(["model", "scenario", "seed"]).to_csv(args.out / "runs.csv", index=False)
-    paper_results.build(runs, lm, n1d, args.out)
-    episode = draw_episode_figures(checked, args.out)
+    for name, plan in plans.items():
+        print(f"reproduce: study {name}: {len(plan.jobs)} jobs at budget '{args.budget}' "
+              f"(experiment {plan.settings['experiment']!r})", flush=True)  # fmt: skip
+    outcomes, walls = {}, {}
+    for name, plan in plans.items():
+        t0 = time.perf_counter()
+        code, outcome = sweep.run_reporting(plan, commands[name].removeprefix("python -m pipelines.sweep "))
+        if outcome is None:
+            print(f"error: study {name} did not finish; run the same command again to resume", file=sys.stderr)
+            return code
+        outcomes[name], walls[name] = outcome, time.perf_counter() - t0
+    written = aggregate_all(plans, args.out)
+    episode = draw_episode_figures(plans["table1"], args.out)
     wall = time.perf_counter() - started
     command = "python -m pipelines.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
+    lines = [f"- `{name}` ({studies[name].role}): {len(plans[name].jobs)} jobs, {walls[name] / 60:.1f} min; MLflow "
+             f"experiment `{plans[name].settings['experiment']}`, parent run `{outcomes[name]['parent_run_id']}`; "
+             f"`{commands[name]}`" for name in plans]  # fmt: skip
+    s = plans["table1"].settings
     readme = f"""# Results
 
 Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 
-- budget: `{args.budget}`; seeds: {args.seeds}; models: aware, unaware; scenarios: train, noise, dropped, mask_vel, mask_pos
-- code: commit `{git_commit()}`; source hash `{code_version()}` (of `safenav/` and `pipelines/`, part of every cache key:
-  a later commit with the same hash computes the same numbers)
-- MLflow: experiment `{checked.settings["experiment"]}` in `{checked.settings["tracking_uri"]}`, parent run `{outcome["parent_run_id"]}`; every row of `runs.csv` names its run
-- wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()})
+- budget: `{args.budget}`; studies (each a file of `conf/studies/`, run by the sweep):
+{chr(10).join("  " + line for line in lines)}
+- code: commit `{commit}`; job code hash `{code_version()}` (of `safenav/`, `pipelines/jobs.py` and
+  `pipelines/config.py`, part of every cache key: a commit with the same hash computes the same numbers)
+- MLflow store: `{s["tracking_uri"]}`; every row of `runs.csv`, `local_minima.csv` and `novelty_1d.csv` names its run
+- wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()});
+  jobs found in the cache cost no time (the sweeps' logs say how many were computed)
 
-Files: `table1.md` (`.csv`, `.tex`), `collisions.png`, `claims.md`, `local_minima.png`, `novelty_1d.png`,
-`regional_uncertainty.png` and `trajectories.png` (seed-0 ensembles; episode: {episode["rule"]}, seed
-{episode["seed"]}), `runs.csv`, and the JSON reports of the two side studies.
+Files: {", ".join(f"`{n}`" for n in written)}; `regional_uncertainty.png` and `trajectories.png`
+(seed-0 ensembles of `table1`; episode: {episode["rule"]}, seed {episode["seed"]}).
 """
     (args.out / "README.md").write_text(readme)
     from pipelines.tracking import Tracker
 
-    tracker = Tracker(
-        checked.settings["tracking_uri"], checked.settings["experiment"], checked.settings["artifact_root"]
-    )
-    for name in ("table1.csv", "table1.md", "table1.tex", "collisions.png", "claims.md", "README.md",
-                 "local_minima.png", "local_minima.json", "novelty_1d.png", "novelty_1d.json", "runs.csv",
-                 "regional_uncertainty.png", "trajectories.png"):  # fmt: skip
-        tracker.client.log_artifact(outcome["parent_run_id"], str(args.out / name), "results")
+    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"])
+    for path in sorted(args.out.rglob("*")):
+        if path.is_file() and path.suffix in (".csv", ".md", ".tex", ".png"):
+            folder = path.parent.relative_to(args.out)
+            tracker.client.log_artifact(outcomes["table1"]["parent_run_id"], str(path),
+                                        "results" if str(folder) == "." else f"results/{folder}")  # fmt: skip
     print((args.out / "claims.md").read_text())
     print(json.dumps({"wall_time_s": wall, "out": str(args.out)}))
     return 0
+
+
+def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
+    """Read every study back from its FINISHED MLflow runs (this run's jobs only) and write ``out``."""
+    from pipelines.aggregate import load_novelty_1d, load_runs, load_training_curves
+
+    def source(name: str) -> tuple[str, str, set[str]]:
+        s = plans[name].settings
+        return s["tracking_uri"], s["experiment"], {spec.key for spec in plans[name].jobs}
+
+    out.mkdir(parents=True, exist_ok=True)
+    runs = load_runs(*source("table1"))
+    runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
+    curves = load_training_curves(*source("local_minima"))
+    novelty, novelty_curves = load_novelty_1d(*source("novelty_1d"))
+    paper_results.build(runs, curves, novelty, novelty_curves, out)
+    written = ["table1.md", "table1.csv", "table1.tex", "collisions.png", "local_minima.png", "local_minima.csv",
+               "novelty_1d.png", "novelty_1d.csv", "claims.md", "runs.csv"]  # fmt: skip
+    for name in ("gentle", "noncooperative"):
+        runs = load_runs(*source(name))
+        folder = out / name
+        folder.mkdir(parents=True, exist_ok=True)
+        runs.sort_values(["model", "scenario", "seed"]).to_csv(folder / "runs.csv", index=False)
+        paper_results.build(runs, None, None, None, folder)
+        written.append(f"{name}/ (table1, collisions.png, claims.md, runs.csv)")
+    return written
 
 
 if __name__ == "__main__":

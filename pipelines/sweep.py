@@ -97,8 +97,12 @@ def expand_overrides(overrides: list[str]) -> list[list[str]]:
     return [list(combo) for combo in itertools.product(*axes)] if axes else [[]]
 
 
-def plan(overrides: list[str]) -> Plan:
-    """Compose and check every job; ConfigError before anything runs or is written."""
+def plan(overrides: list[str], prepare: bool = True) -> Plan:
+    """Compose and check every job; ConfigError before anything runs or is written.
+
+    With ``prepare=False`` nothing is created at all (see :func:`prepare_outputs`):
+    a driver of several sweeps checks them all before it creates any folder.
+    """
     from pipelines.config import check_output_locations
 
     combos = expand_overrides(overrides)
@@ -151,6 +155,16 @@ def plan(overrides: list[str]) -> Plan:
     if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
         raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
     check_launcher(settings["launcher"], settings["tracking_uri"])
+    checked = Plan(list(trains.values()), list(evaluations.values()), settings)
+    if prepare:
+        prepare_outputs(checked)
+    return checked
+
+
+def prepare_outputs(plan_: Plan) -> None:
+    """Create the cache and tracking folders of a checked plan and check the store; ConfigError if unusable."""
+    settings = plan_.settings
+    wait = settings["lock_timeout_s"]
     check_writable(settings["cache"], "cache")
     folder = tracking_dir(settings["tracking_uri"])
     if folder is not None:
@@ -160,7 +174,6 @@ def plan(overrides: list[str]) -> Plan:
     from pipelines.tracking import check_store
 
     check_store(settings["tracking_uri"], float(wait))
-    return Plan(list(trains.values()), list(evaluations.values()), settings)
 
 
 LAUNCHERS = ("local", "dask")

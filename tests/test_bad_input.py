@@ -90,6 +90,12 @@ CASES = [
     case("sweep", ["mpc.lambda_coll=inf"], r"lambda_coll must be a finite number, got inf", "lambda-coll-inf"),
     case("sweep", ["env.robot_speed=inf"], r"robot_speed must be a finite number > 0, got inf", "robot-speed-inf"),
     case("sweep", ["mpc.lambda_var_start=nan"], r"lambda_var_start must be a finite number, got nan", "lambda-var-start-nan"),
+    # --- sweep: the side studies' groups (task, layout, novelty_1d)
+    case("sweep", ["task=bogus"], r"unknown task 'bogus'; valid: navigation, novelty_1d", "unknown-task"),
+    case("sweep", ["layout=bogus"], r"Could not find 'layout/bogus'\. Valid options for 'layout': challenging, easy, random", "unknown-layout"),
+    case("sweep", ["layout=easy", "+layout.options.bogus=1"], r"unknown reset option\(s\) \['bogus'\]; valid keys: \[", "unknown-layout-option"),
+    case("sweep", ["layout=easy", "layout.options.robot_goal=[1]"], r"reset option 'robot_goal' must have shape \(2,\)", "layout-goal-wrong-shape"),
+    case("sweep", ["task=novelty_1d", "novelty_1d.steps=0"], r"novelty_1d\.steps must be an integer >= 1, got 0", "novelty-no-steps"),
     # --- sweep: an empty sweep, outputs outside the project, foreign _target_
     case("sweep", ["seed=range(0)"], r"the sweep is empty: seed=range\(0\) gives no values.*e\.g\. seed=range\(3\)", "empty-sweep"),
     case("sweep", ["paths.cache={outside}/cache"], r"the cache location '{outside}/cache' " + OUTSIDE_HINT, "cache-outside"),
@@ -109,6 +115,8 @@ CASES = [
     case("reproduce", ["--seeds", "abc"], r"error: argument --seeds: invalid int value: 'abc'", "seeds-not-a-number"),
     case("reproduce", ["--out", "{outside}/results"], r"^error: the --out location '{outside}/results' " + OUTSIDE_HINT, "out-outside"),
     case("reproduce", ["--n-jobs", "0"], r"^error: n_jobs must be a non-zero integer \(-1: all cores\), got 0", "no-workers"),
+    # Only the third study (novelty_1d) reads this key: the first two must not have created anything yet.
+    case("reproduce", ["novelty_1d.steps=0"], r"^error: novelty_1d\.steps must be an integer >= 1, got 0$", "bad-override-of-a-later-study"),
     case("reproduce", ["model.ensemble.keep_prob=2"], r"^error: keep_prob must lie in \(0, 1\] .*got 2$", "bad-extra-override"),
     # --- environments
     case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_pos": (0.0, 0.0)}),

@@ -1,29 +1,94 @@
 """`make reproduce` end to end at the smoke budget: every output, traceable to tracked runs."""
 
+import subprocess
+
 import pandas as pd
+import pytest
+from mlflow.tracking import MlflowClient
 
 from pipelines import reproduce
 
 
-def test_reproduce_at_smoke_budget(tmp_path):
-    out = tmp_path / "results"
-    args = ["--budget", "smoke", "--seeds", "2", "--n-jobs", "2", "--out", str(out), "progress=false",
-            f"paths.cache={tmp_path / 'cache'}", f"tracking.uri=sqlite:///{tmp_path / 'db.sqlite'}",
-            f"tracking.artifact_root={tmp_path / 'art'}"]  # fmt: skip
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("reproduce")
+    out = tmp / "results"
+    uri = f"sqlite:///{tmp / 'db.sqlite'}"
+    args = ["--budget", "smoke", "--n-jobs", "2", "--out", str(out), "progress=false", f"paths.cache={tmp / 'cache'}",
+            f"tracking.uri={uri}", f"tracking.artifact_root={tmp / 'art'}"]  # fmt: skip
     assert reproduce.main(args) == 0
+    return out, uri
+
+
+def test_every_output_is_written(smoke_run):
+    out, _ = smoke_run
     expected = {"table1.csv", "table1.md", "table1.tex", "collisions.png", "claims.md", "README.md",
-                "local_minima.png", "novelty_1d.png", "runs.csv", "regional_uncertainty.png", "trajectories.png"}  # fmt: skip
+                "local_minima.png", "local_minima.csv", "novelty_1d.png", "novelty_1d.csv", "runs.csv",
+                "regional_uncertainty.png", "trajectories.png", "gentle", "noncooperative"}  # fmt: skip
     assert expected <= {p.name for p in out.iterdir()}
+    for name in ("gentle", "noncooperative"):
+        assert {"table1.md", "collisions.png", "claims.md", "runs.csv"} <= {p.name for p in (out / name).iterdir()}
     table = pd.read_csv(out / "table1.csv")
     assert table["paper_mean"].tolist() == [0.363, 0.820, 1.93, 1.37, 2.41]
     assert (table["seeds"] == 2).all() and table["ours_mean"].notna().all()
-    runs = pd.read_csv(out / "runs.csv")
-    assert len(runs) == 2 * 2 * 5 and runs["run_id"].str.len().min() == 32  # every number names its MLflow run
     claims = [
         line for line in (out / "claims.md").read_text().splitlines() if line.startswith("| ") and "verdict" not in line
     ]
     assert len(claims) == 15 and all(("PASS" in c) != ("FAIL" in c) or "n/a" in c for c in claims)
-    assert "budget: `smoke`" in (out / "README.md").read_text()
+    readme = (out / "README.md").read_text()
+    assert "budget: `smoke`" in readme
+    for study in reproduce.STUDY_NAMES:
+        assert f"- `{study}` (" in readme and "python -m pipelines.sweep " in readme
+
+
+def test_table1_comes_from_finished_evaluation_runs(smoke_run):
+    out, uri = smoke_run
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 2 * 2 * 5
+    client = MlflowClient(tracking_uri=uri)
+    for row in runs.itertuples():
+        run = client.get_run(row.run_id)
+        assert run.info.status == "FINISHED" and run.data.tags["kind"] == "evaluate"
+        assert run.data.metrics["eval/uncertainty_sum_var"] == row.uncertainty_sum_var
+    table = pd.read_csv(out / "table1.csv").set_index("scenario")
+    aware = runs[runs["model"] == "aware"].groupby("scenario")["uncertainty_sum_var"].mean()
+    assert table["ours_mean"].to_dict() == pytest.approx(aware.to_dict())
+
+
+def test_local_minima_comes_from_the_training_runs_metric_history(smoke_run):
+    out, uri = smoke_run
+    curves = pd.read_csv(out / "local_minima.csv")
+    # 2 layouts x 2 schedules x 2 seeds, 2 cycles each at the smoke budget
+    assert len(curves["run_id"].unique()) == 8 and len(curves) == 16
+    assert set(curves["layout"]) == {"easy", "challenging"}
+    assert set(zip(curves["lambda_var_start"], curves["lambda_var_end"], strict=True)) == {(200, 200), (-50000, 200)}
+    client = MlflowClient(tracking_uri=uri)
+    for run_id, group in curves.groupby("run_id"):
+        run = client.get_run(run_id)
+        assert run.data.tags["kind"] == "train" and run.data.params["pedestrian.policy"] == "static"
+        history = sorted((m.step, m.value) for m in client.get_metric_history(run_id, "train/collision_rate"))
+        assert history == sorted(zip(group["cycle"], group["collision_rate"], strict=True))
+
+
+def test_novelty_1d_comes_from_tracked_runs(smoke_run):
+    out, uri = smoke_run
+    runs = pd.read_csv(out / "novelty_1d.csv")
+    assert sorted(runs["seed"]) == [0, 1]
+    client = MlflowClient(tracking_uri=uri)
+    for row in runs.itertuples():
+        run = client.get_run(row.run_id)
+        assert run.data.tags["kind"] == "novelty_1d"
+        assert run.data.metrics["novelty_1d/novel_mean_variance"] == row.novel_mean_variance
+        assert "curves.npz" in {a.path for a in client.list_artifacts(row.run_id)}
+
+
+def test_results_are_logged_to_the_parent_run(smoke_run):
+    out, uri = smoke_run
+    client = MlflowClient(tracking_uri=uri)
+    experiment = client.get_experiment_by_name("paper")
+    parents = client.search_runs([experiment.experiment_id], filter_string="tags.kind = 'sweep'")
+    logged = {a.path for a in client.list_artifacts(parents[0].info.run_id, "results")}
+    assert {"results/table1.md", "results/claims.md", "results/local_minima.png", "results/gentle"} <= logged
 
 
 def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
@@ -31,3 +96,22 @@ def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
     assert "unknown budget 'huge'; valid: ['paper', 'quick', 'smoke']" in capsys.readouterr().err
     assert reproduce.main(["--seeds", "1", "--out", str(tmp_path / "r")]) == 2
     assert not (tmp_path / "r").exists()
+
+
+def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "table1.md").write_text("old\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
+    head = reproduce.source_commit()
+    assert len(head) == 40
+    (tmp_path / "results" / "table1.md").write_text("new\n")
+    assert reproduce.source_commit() == head
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert reproduce.source_commit() == head + "-dirty"

@@ -1,0 +1,10 @@
+# Regional novelty in 1-D (Fig. 2): an MLP ensemble with MC-dropout and bootstrapping
+# trained only on obstacles on the agent's right, scored on both sides.
+experiment: paper_novelty_1d
+role: paper
+sweep: [task=novelty_1d]
+seeds: {smoke: 2, quick: 3, paper: 5}
+budget:
+  smoke: [novelty_1d.steps=100]
+  quick: [novelty_1d.steps=800]
+  paper: []

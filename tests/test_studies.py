@@ -1,0 +1,142 @@
+"""The studies of conf/studies/, the layouts of the local-minima study, and what the cache keys hash."""
+
+import ast
+import shutil
+
+import numpy as np
+import pytest
+from conftest import store_args
+
+from pipelines import jobs, reproduce, sweep
+from pipelines.config import ConfigError, build_job, compose_config
+from safenav.envs import PedestrianAvoidanceVectorEnv
+
+
+def paths(tmp) -> list[str]:
+    """Store and cache inside ``tmp``; the budget is the study's own."""
+    return [a for a in store_args(tmp) if not a.startswith("budget=")]
+
+
+@pytest.mark.parametrize("name", reproduce.STUDY_NAMES)
+def test_every_study_plans_without_writing(name, tmp_path):
+    study = reproduce.load_study(name)
+    assert set(study.seeds) == set(study.budget) == set(reproduce.BUDGETS)
+    plan = sweep.plan(study.overrides("smoke", study.seeds["smoke"], 1, paths(tmp_path)), prepare=False)
+    assert plan.settings["experiment"] == study.experiment
+    assert {spec.job.seed for spec in plan.jobs} == set(range(study.seeds["smoke"]))
+    assert list(tmp_path.iterdir()) == []  # prepare=False creates nothing
+
+
+def test_the_paper_studies_have_the_papers_sizes(tmp_path):
+    table1 = sweep.plan(reproduce.load_study("table1").overrides("paper", 20, 1, paths(tmp_path)), prepare=False)
+    assert len(table1.trains) == 2 * 20 and len(table1.evaluations) == 2 * 20 * 5
+    job = table1.trains[0].job
+    assert (job.train.num_cycles, job.train.lambda_var_start, job.train.lambda_var_end) == (40, -50000.0, 200.0)
+    assert job.eval_episodes == 50 and job.ensemble.num_members == 5 and job.ensemble.num_dropout_samples == 20
+    minima = sweep.plan(reproduce.load_study("local_minima").overrides("paper", 5, 1, paths(tmp_path)),
+                        prepare=False)  # fmt: skip
+    combos = {(s.job.layout, s.job.train.lambda_var_start, s.job.env.pedestrian) for s in minima.trains}
+    assert combos == {(lay, start, "static") for lay in ("easy", "challenging") for start in (200.0, -50000.0)}
+    assert len(minima.trains) == 4 * 5
+
+
+def test_the_gentle_baseline_shares_the_table1_baseline_sessions(tmp_path):
+    keys = {}
+    for name in ("table1", "gentle"):
+        plan = sweep.plan(reproduce.load_study(name).overrides("smoke", 2, 1, paths(tmp_path)), prepare=False)
+        keys[name] = {s.job.model: set() for s in plan.trains}
+        for s in plan.trains:
+            keys[name][s.job.model].add(s.key)
+    assert keys["table1"]["unaware"] == keys["gentle"]["unaware"]  # lambda_v = 0 either way: one computation
+    assert not keys["table1"]["aware"] & keys["gentle"]["aware"]
+
+
+@pytest.mark.parametrize("layout, obstacle_x", [("easy", 6.0), ("challenging", 2.0)])
+def test_a_layout_places_every_episode_the_same(layout, obstacle_x):
+    job = build_job(compose_config([f"layout={layout}", "pedestrian=static", "+scenario=train"]))
+    env = PedestrianAvoidanceVectorEnv(4, include_state=True, **job.env.to_kwargs())
+    _, info = env.reset(seed=3, options=job.reset_options())
+    state = info["state"]
+    np.testing.assert_allclose(state["pedestrian_position"], [[obstacle_x, 0.0]] * 4)
+    np.testing.assert_allclose(state["robot_position"], [[0.0, 0.0]] * 4)
+    np.testing.assert_allclose(state["robot_goal"], [[10.0, 0.0]] * 4)
+    random = build_job(compose_config(["+scenario=train"]))
+    assert random.layout == "random" and random.reset_options() is None
+
+
+def test_a_layout_changes_the_cache_keys(tmp_path):
+    specs = {}
+    for layout in ("random", "easy"):
+        job = build_job(compose_config([f"layout={layout}", "pedestrian=static", "+scenario=train"]))
+        train = jobs.train_spec(job, tmp_path)
+        specs[layout] = (train.key, jobs.evaluate_spec(job, tmp_path, train).key)
+    assert specs["random"][0] != specs["easy"][0] and specs["random"][1] != specs["easy"][1]
+
+
+def _pipeline_imports(path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("pipelines"):
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names |= {a.name for a in node.names if a.name.startswith("pipelines")}
+    return names
+
+
+def test_the_code_hash_covers_every_pipeline_module_a_job_runs():
+    hashed = {name.removesuffix(".py").replace("/", ".") for name in jobs.JOB_CODE}
+    for name in jobs.JOB_CODE:
+        assert _pipeline_imports(jobs.ROOT / name) <= hashed, name
+
+
+@pytest.fixture
+def fresh_code_version():
+    jobs.code_version.cache_clear()  # it is computed once per process
+    yield lambda: (jobs.code_version.cache_clear(), jobs.code_version())[1]
+    jobs.code_version.cache_clear()
+
+
+def test_editing_a_driver_keeps_the_keys_and_editing_job_code_changes_them(tmp_path, monkeypatch,
+                                                                           fresh_code_version):  # fmt: skip
+    for folder in ("safenav", "pipelines"):
+        shutil.copytree(jobs.ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    real = fresh_code_version()
+    monkeypatch.setattr(jobs, "ROOT", tmp_path)
+    before = fresh_code_version()
+    assert before == real  # the copy hashes like the checkout
+    for name in ("pipelines/reproduce.py", "pipelines/sweep.py", "pipelines/paper_results.py"):
+        with (tmp_path / name).open("a") as f:
+            f.write("\n# a driver edit\n")
+        assert fresh_code_version() == before, name
+    for name in ("pipelines/jobs.py", "pipelines/config.py", "safenav/mpc.py"):
+        with (tmp_path / name).open("a") as f:
+            f.write("\n# a job-code edit\n")
+        assert fresh_code_version() != before, name
+        before = fresh_code_version()
+
+
+def _write(folder, text):
+    folder.mkdir(exist_ok=True)
+    (folder / "bad.yaml").write_text(text)
+    return folder
+
+
+GOOD = {"experiment": "x", "role": "paper", "sweep": ["model=aware"], "seeds": {"smoke": 2, "quick": 2, "paper": 2},
+        "budget": {"smoke": [], "quick": [], "paper": []}}  # fmt: skip
+
+
+@pytest.mark.parametrize("change, pattern", [
+    ({"role": "demo"}, r"role 'demo' is not one of paper, investigation"),
+    ({"seeds": {"smoke": 1, "quick": 2, "paper": 2}}, r"seeds\.smoke must be an integer >= 2 .*got 1"),
+    ({"budget": {"smoke": []}}, r"budget must give a value for each budget \['paper', 'quick', 'smoke'\]"),
+    ({"sweep": "model=aware"}, r"sweep and every budget entry must be lists of override strings"),
+    ({"extra": 1}, r"a study has exactly the keys \['budget', 'experiment', 'role', 'seeds', 'sweep'\]"),
+])  # fmt: skip
+def test_a_bad_study_file_is_refused_with_the_field(change, pattern, tmp_path):
+    import yaml
+
+    folder = _write(tmp_path / "studies", yaml.safe_dump({**GOOD, **change}))
+    with pytest.raises(ConfigError, match=pattern):
+        reproduce.load_study("bad", folder)
+    with pytest.raises(ConfigError, match=r"no study 'nope' in .*; valid: bad"):
+        reproduce.load_study("nope", folder)
