@@ -18,7 +18,7 @@ is read back from the studies' FINISHED MLflow runs (only those of this run's jo
 ``novelty_1d.{csv,png}``, ``claims.md``, ``runs.csv``, and per investigation a folder
 (``gentle/``, ``noncooperative/``) with its own table, figure, claims and runs; from the seed-0 ensembles ``regional_uncertainty.png``
 and ``trajectories.png``; and ``README.md`` (command, budget, commit, experiments,
-wall time, machine). The files are also logged to the ``table1`` sweep's parent run.
+wall time, machine). Each study's parent run in MLflow gets its own files, claims.md and README.md.
 
 At ``--budget paper`` this is hours of work on two cores; every finished job is
 cached, so an interrupted run continues where it stopped. Bad arguments exit 2.
@@ -194,15 +194,30 @@ Files: {", ".join(f"`{n}`" for n in written)}; `regional_uncertainty.png` and `t
     (args.out / "README.md").write_text(readme)
     from pipelines.tracking import Tracker
 
-    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"])
-    for path in sorted(args.out.rglob("*")):
-        if path.is_file() and path.suffix in (".csv", ".md", ".tex", ".png"):
+    for name, files in study_outputs(args.out).items():  # each study's outputs on its own parent run
+        settings = plans[name].settings
+        tracker = Tracker(settings["tracking_uri"], settings["experiment"], settings["artifact_root"])
+        for path in files:
             folder = path.parent.relative_to(args.out)
-            tracker.client.log_artifact(outcomes["table1"]["parent_run_id"], str(path),
+            tracker.client.log_artifact(outcomes[name]["parent_run_id"], str(path),
                                         "results" if str(folder) == "." else f"results/{folder}")  # fmt: skip
     print((args.out / "claims.md").read_text())
     print(json.dumps({"wall_time_s": wall, "out": str(args.out)}))
     return 0
+
+
+def study_outputs(out: Path) -> dict[str, list[Path]]:
+    """The files of ``out`` each study's parent run gets: its own, plus claims.md and README.md for all."""
+    common = [out / "claims.md", out / "README.md"]
+    own = {
+        "table1": [out / n for n in ("table1.csv", "table1.md", "table1.tex", "collisions.png", "runs.csv",
+                                     "regional_uncertainty.png", "trajectories.png")],
+        "local_minima": [out / "local_minima.csv", out / "local_minima.png"],
+        "novelty_1d": [out / "novelty_1d.csv", out / "novelty_1d.png"],
+        "gentle": sorted((out / "gentle").glob("*")),
+        "noncooperative": sorted((out / "noncooperative").glob("*")),
+    }  # fmt: skip
+    return {name: [p for p in files + common if p.is_file()] for name, files in own.items()}
 
 
 def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:

@@ -82,13 +82,17 @@ def test_novelty_1d_comes_from_tracked_runs(smoke_run):
         assert "curves.npz" in {a.path for a in client.list_artifacts(row.run_id)}
 
 
-def test_results_are_logged_to_the_parent_run(smoke_run):
+def test_each_study_logs_its_outputs_to_its_parent_run(smoke_run):
     out, uri = smoke_run
     client = MlflowClient(tracking_uri=uri)
-    experiment = client.get_experiment_by_name("paper")
-    parents = client.search_runs([experiment.experiment_id], filter_string="tags.kind = 'sweep'")
-    logged = {a.path for a in client.list_artifacts(parents[0].info.run_id, "results")}
-    assert {"results/table1.md", "results/claims.md", "results/local_minima.png", "results/gentle"} <= logged
+    expected = {"paper": {"table1.md", "collisions.png", "trajectories.png"}, "paper_local_minima": {"local_minima.png"},
+                "paper_novelty_1d": {"novelty_1d.png"}, "paper_gentle": {"gentle"},
+                "paper_noncooperative": {"noncooperative"}}  # fmt: skip
+    for experiment, files in expected.items():
+        found = client.get_experiment_by_name(experiment)
+        parents = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")
+        logged = {a.path.removeprefix("results/") for a in client.list_artifacts(parents[0].info.run_id, "results")}
+        assert files | {"claims.md", "README.md"} <= logged, experiment
 
 
 def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
