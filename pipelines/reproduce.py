@@ -172,7 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     episode = draw_episode_figures(plans["table1"], args.out)
     wall = time.perf_counter() - started
     command = "python -m pipelines.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
-    lines = [f"- `{name}` ({studies[name].role}): {len(plans[name].jobs)} jobs, {walls[name] / 60:.1f} min; MLflow "
+    computed = {name: sum(not r.get("cached", False) for r in outcomes[name]["results"]) for name in plans}
+    lines = [f"- `{name}` ({studies[name].role}): {len(plans[name].jobs)} jobs ({computed[name]} computed in this run, "
+             f"the rest from the cache), {walls[name] / 60:.1f} min; MLflow "
              f"experiment `{plans[name].settings['experiment']}`, parent run `{outcomes[name]['parent_run_id']}`; "
              f"`{commands[name]}`" for name in plans]  # fmt: skip
     s = plans["table1"].settings
@@ -186,7 +188,7 @@ Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
   `pipelines/config.py`, part of every cache key: a commit with the same hash computes the same numbers)
 - MLflow store: `{s["tracking_uri"]}`; every row of `runs.csv`, `local_minima.csv` and `novelty_1d.csv` names its run
 - wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()});
-  jobs found in the cache cost no time (the sweeps' logs say how many were computed)
+  jobs found in the cache cost no time here
 
 Files: {", ".join(f"`{n}`" for n in written)}; `regional_uncertainty.png` and `trajectories.png`
 (seed-0 ensembles of `table1`; episode: {episode["rule"]}, seed {episode["seed"]}).
