@@ -3,11 +3,11 @@
 # A goal-seeking robot never collides with the RVO pedestrian of `table1`, so that
 # training distribution cannot show an aware agent colliding less; this one can.
 # Shorter sessions than the paper's (12 cycles of 128 episodes, as the learning check
-# in the agent issue) and 4 seeds, to fit a two-core machine.
+# in the agent issue) and 2 seeds only, to fit a two-core machine.
 experiment: paper_noncooperative
 role: investigation
 sweep: ["model=aware,unaware", pedestrian=noncooperative, "+scenario=all"]
-seeds: {smoke: 2, quick: 2, paper: 4}
+seeds: {smoke: 2, quick: 2, paper: 2}
 budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
