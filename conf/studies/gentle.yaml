@@ -1,8 +1,8 @@
 # Investigation, not a figure of the paper: Table 1 and the collision comparison with
 # lambda_v rising from -500 instead of -50000 (mpc=gentle). The -50000 start swamps
 # the collision and goal terms for most of training (DESIGN.md; results/README.md).
-# 2 seeds only, to fit a two-core machine (one round of two sessions). The unaware baseline ignores
-# lambda_v, so its sessions are those of `table1`.
+# 2 seeds only, to fit a two-core machine (one round of two sessions). The unaware
+# baseline ignores lambda_v, so its sessions are those of `table1`.
 experiment: paper_gentle
 role: investigation
 sweep: ["model=aware,unaware", mpc=gentle, "+scenario=all"]
