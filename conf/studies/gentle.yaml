@@ -1,6 +1,6 @@
 # Investigation, not a figure of the paper: Table 1 and the collision comparison with
 # lambda_v rising from -500 instead of -50000 (mpc=gentle). The -50000 start swamps
-# the collision and goal terms for most of training (DESIGN.md; results/README.md).
+# the collision and goal terms for most of training (DESIGN.md; README.md, "What we found").
 # 2 seeds only, to fit a two-core machine (one round of two sessions). The unaware
 # baseline ignores lambda_v, so its sessions are those of `table1`.
 experiment: paper_gentle
