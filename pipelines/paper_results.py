@@ -186,17 +186,20 @@ def claims(runs, table, local_minima=None, novelty_1d=None) -> list[str]:
     return lines
 
 
-def schedule_name(row) -> str:
-    return "constant" if row["lambda_var_start"] == row["lambda_var_end"] else "increasing"
+def schedule_names(curves):
+    """Per row: "constant" where lambda_v starts at its end value, else "increasing"."""
+    same = curves["lambda_var_start"].to_numpy() == curves["lambda_var_end"].to_numpy()
+    return np.where(same, "constant", "increasing")
 
 
 def local_minima_summary(curves) -> dict[tuple[str, str], tuple[float, float, float, int]]:
     """(layout, schedule) -> mean, std, 95 % CI and count over sessions of the last cycle's collision rate."""
     last = curves[curves["cycle"] == curves["cycle"].max()]
+    schedules = schedule_names(last)
     out = {}
     for layout in ("easy", "challenging"):
         for schedule in ("constant", "increasing"):
-            sel = last[(last["layout"] == layout) & (last.apply(schedule_name, axis=1) == schedule)]
+            sel = last[(last["layout"] == layout).to_numpy() & (schedules == schedule)]
             out[(layout, schedule)] = mean_ci(sel["collision_rate"])
     return out
 
@@ -209,9 +212,9 @@ def plot_local_minima(curves, path: Path) -> None:
     import matplotlib.pyplot as plt
     import seaborn as sns
 
-    data = curves.assign(schedule=curves.apply(
-        lambda r: f"lambda_v = {r['lambda_var_end']:g} constant" if schedule_name(r) == "constant"
-        else f"lambda_v {r['lambda_var_start']:g} -> {r['lambda_var_end']:g}", axis=1))  # fmt: skip
+    data = curves.assign(schedule=[
+        f"lambda_v = {end:g} constant" if start == end else f"lambda_v {start:g} -> {end:g}"
+        for start, end in zip(curves["lambda_var_start"], curves["lambda_var_end"], strict=True)])  # fmt: skip
     sessions = data.groupby(["layout", "schedule"])["run_id"].nunique().min()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, (layout, where) in zip(axes, (("easy", 6), ("challenging", 2)), strict=True):

@@ -117,10 +117,11 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     evaluations: dict[str, JobSpec] = {}
     settings: dict[str, Any] = {}
     for combo in combos:
-        task = task_of(compose_config(combo))
+        cfg = compose_config(combo)
+        task = task_of(cfg)
         if task == "navigation" and not any(o.lstrip("+").startswith("scenario=") for o in combo):
             combo = [*combo, "+scenario=train"]  # a sweep without scenarios evaluates on the training distribution
-        cfg = compose_config(combo)
+            cfg = compose_config(combo)
         job = build_job(cfg)
         current = {
             "study": str(cfg.study),
