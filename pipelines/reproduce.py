@@ -15,8 +15,9 @@ MLflow experiment:
 All studies are planned and checked before any runs. Then everything in ``--out``
 is read back from the studies' FINISHED MLflow runs (only those of this run's jobs):
 ``table1.{csv,md,tex}``, ``collisions.png``, ``local_minima.{csv,png}``,
-``novelty_1d.{csv,png}``, ``claims.md``, ``runs.csv``, and per investigation a folder
-(``gentle/``, ``noncooperative/``) with its own table, figure, claims and runs; from the seed-0 ensembles ``regional_uncertainty.png``
+``novelty_1d.{csv,png}``, ``claims.md``, ``runs.csv``, ``learning.{csv,md}`` (trained against
+untrained agents on the same episodes, :mod:`pipelines.learning`), and per investigation a folder
+(``gentle/``, ``noncooperative/``) with its own table, figure, claims, runs and learning report; from the seed-0 ensembles ``regional_uncertainty.png``
 and ``trajectories.png``; and ``README.md`` (command, budget, commit, experiments,
 wall time, machine). Each study's parent run in MLflow gets its own files, claims.md and README.md.
 
@@ -169,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
         outcomes[name], walls[name] = outcome, time.perf_counter() - t0
     written = aggregate_all(plans, args.out)
+    written += learning_all(plans, outcomes, args.out)
     episode = draw_episode_figures(plans["table1"], args.out)
     wall = time.perf_counter() - started
     command = "python -m pipelines.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -213,13 +215,31 @@ def study_outputs(out: Path) -> dict[str, list[Path]]:
     common = [out / "claims.md", out / "README.md"]
     own = {
         "table1": [out / n for n in ("table1.csv", "table1.md", "table1.tex", "collisions.png", "runs.csv",
-                                     "regional_uncertainty.png", "trajectories.png")],
+                                     "regional_uncertainty.png", "trajectories.png", "learning.csv",
+                                     "learning.md")],
         "local_minima": [out / "local_minima.csv", out / "local_minima.png"],
         "novelty_1d": [out / "novelty_1d.csv", out / "novelty_1d.png"],
         "gentle": sorted((out / "gentle").glob("*")),
         "noncooperative": sorted((out / "noncooperative").glob("*")),
     }  # fmt: skip
     return {name: [p for p in files + common if p.is_file()] for name, files in own.items()}
+
+
+#: The studies whose sessions are checked against untrained agents, and where their report goes.
+LEARNING_STUDIES = {"table1": ".", "gentle": "gentle", "noncooperative": "noncooperative"}
+
+
+def learning_all(plans: dict[str, sweep.Plan], outcomes: dict[str, dict], out: Path) -> list[str]:
+    """Each navigation study's trained agents against untrained ones (pipelines.learning): learning.{csv,md}."""
+    from pipelines import learning
+
+    written = []
+    for name, folder in LEARNING_STUDIES.items():
+        learning.run(plans[name], outcomes[name]["parent_run_id"])
+        title = f"study `{name}` (experiment `{plans[name].settings['experiment']}`)"
+        learning.write(learning.load_episodes(plans[name]), out / folder, title)
+        written.append("learning.md" if folder == "." else f"{folder}/learning.md")
+    return written
 
 
 def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:

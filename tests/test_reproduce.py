@@ -119,3 +119,54 @@ def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
     assert reproduce.source_commit() == head
     (tmp_path / "code.py").write_text("x = 2\n")
     assert reproduce.source_commit() == head + "-dirty"
+
+
+def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_episodes(smoke_run):
+    out, uri = smoke_run
+    client = MlflowClient(tracking_uri=uri)
+    for folder, experiment in (("", "paper"), ("gentle", "paper_gentle"), ("noncooperative", "paper_noncooperative")):
+        summary = pd.read_csv(out / folder / "learning.csv")
+        assert sorted(zip(summary["model"], summary["scenario"], strict=True)) == [
+            ("aware", "noise"), ("aware", "train"), ("unaware", "noise"), ("unaware", "train")]  # fmt: skip
+        assert (summary["episodes"] == 2 * 4).all() and (summary["seeds"] == 2).all()  # smoke: 4 episodes per seed
+        assert "Criterion" in (out / folder / "learning.md").read_text()
+        found = client.get_experiment_by_name(experiment)
+        untrained = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate_untrained'")
+        assert len(untrained) == 2 * 2 * 2 and all(r.info.status == "FINISHED" for r in untrained)
+        parent = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")[0].info.run_id
+        rates: dict = {}
+        for run in untrained:
+            tags = run.data.tags
+            trained = client.get_run(tags["trained_run"])
+            assert trained.info.status == "FINISHED" and trained.data.tags["kind"] == "evaluate"
+            assert tags["mlflow.parentRunId"] == parent
+            assert all(trained.data.tags[k] == tags[k] for k in ("model", "seed", "scenario"))
+            assert run.data.params["agent"] == "untrained"
+            for agent, r in (("untrained", run), ("trained", trained)):
+                rates.setdefault((tags["model"], tags["scenario"], agent), []).append(
+                    r.data.metrics["eval/collision_rate"])  # fmt: skip
+        for row in summary.itertuples():
+            for agent in ("untrained", "trained"):
+                expected = sum(rates[(row.model, row.scenario, agent)]) / 2
+                assert getattr(row, f"{agent}_collision_rate") == pytest.approx(expected), (folder, row, agent)
+
+
+def test_learning_finds_its_runs_instead_of_running_them_again(smoke_run, tmp_path):
+    from pipelines import learning, sweep
+
+    out, uri = smoke_run
+    tmp = out.parent
+    study = reproduce.load_study("table1")
+    extra = ["progress=false", f"paths.cache={tmp / 'cache'}", f"tracking.uri={uri}", f"tracking.artifact_root={tmp / 'art'}"]
+    plan = sweep.plan(study.overrides("smoke", 2, 1, extra), prepare=False)
+    client = MlflowClient(tracking_uri=uri)
+    experiment = client.get_experiment_by_name("paper").experiment_id
+    before = {r.info.run_id for r in client.search_runs([experiment], filter_string="tags.kind = 'evaluate_untrained'")}
+    parent = client.search_runs([experiment], filter_string="tags.kind = 'sweep'")[0].info.run_id
+    assert set(learning.run(plan, parent)) == before
+    after = {r.info.run_id for r in client.search_runs([experiment], filter_string="tags.kind = 'evaluate_untrained'")}
+    assert after == before
+    # A plan whose evaluations were never run is refused before anything is evaluated.
+    fresh = sweep.plan(study.overrides("smoke", 3, 1, extra), prepare=False)
+    with pytest.raises(RuntimeError, match=r"no FINISHED evaluation run for .*seed=2.*run the study first"):
+        learning.run(fresh, parent)

@@ -1,0 +1,207 @@
+"""Does a training session learn? Each trained agent of a study against an untrained one, episode by episode.
+
+For every evaluation job of a study's plan in ``scenarios`` (clean and noisy
+observations by default), an untrained ensemble (``nn.LSTM``'s initialisation,
+seeded from the session seed) is evaluated exactly as the job evaluates the
+trained one: the same cost weights (lambda_v of the model at evaluation), the
+same dropout seed and the same episodes. So every episode is run twice, once by
+each agent, and the two are compared pairwise: McNemar's exact test on the
+episodes where only one of the two collided (or reached the goal).
+
+Each untrained evaluation is a child run (tag ``kind = evaluate_untrained``,
+``trained_run`` = the trained evaluation's run id) of the study's parent run,
+with its ``episodes.csv``; a finished one is found by its key and not run again.
+Everything summarised is read back from the MLflow runs' ``episodes.csv``.
+
+``summarise`` gives one row per (model, scenario): episodes, the two agents'
+collision, goal and timeout rates and mean per-step variance sum, and the two
+p-values; ``verdicts`` applies the issue's criterion (the trained agent collides
+clearly less, p < 0.01, and reaches the goal in most episodes).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from pipelines import sweep
+from pipelines.jobs import JobSpec, _eval_seed, _jsonable, code_version
+
+__all__ = ["KIND", "SCENARIOS", "evaluate_untrained", "load_episodes", "run", "summarise", "untrained_key", "write"]
+
+KIND = "evaluate_untrained"
+SCENARIOS = ("train", "noise")
+#: "clearly less": McNemar's exact test on the paired episodes below this p-value
+ALPHA = 0.01
+_DRIVER = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+def untrained_key(spec: JobSpec) -> str:
+    """The untrained counterpart's key: the trained evaluation's key (job config and code) and this module."""
+    payload = {"kind": KIND, "evaluate": spec.key, "driver": _DRIVER}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def evaluate_untrained(spec: JobSpec) -> dict[str, Any]:
+    """Evaluate a fresh ensemble on the episodes of evaluation job ``spec``: its metrics and episode table."""
+    import torch
+
+    from safenav.agent import EnsembleAgent
+    from safenav.ensemble import LSTMEnsemble
+    from safenav.mpc import CostWeights
+    from safenav.training import rollout
+
+    torch.set_num_threads(1)
+    job = spec.job
+    ensemble = LSTMEnsemble(job.ensemble, generator=torch.Generator().manual_seed(job.seed))
+    weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
+    seed = _eval_seed(job)  # the trained evaluation's episodes and dropout seed
+    agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
+                    options=job.reset_options())  # fmt: skip
+    return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}, "episodes": batch.episode_table()}
+
+
+def _specs(plan: sweep.Plan, scenarios: tuple[str, ...]) -> list[JobSpec]:
+    return [spec for spec in plan.evaluations if spec.job.scenario in scenarios]
+
+
+def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENARIOS) -> list[str]:
+    """Evaluate (or find) the untrained counterpart of each evaluation in ``scenarios``; their run ids."""
+    import pandas as pd
+    from joblib import Parallel, delayed
+
+    from pipelines.aggregate import finished_runs
+    from pipelines.tracking import Tracker
+
+    s = plan.settings
+    specs = _specs(plan, scenarios)
+    trained = {run.data.tags["config_hash"]: run.info.run_id
+               for run in finished_runs(s["tracking_uri"], s["experiment"], "evaluate", {sp.key for sp in specs})}  # fmt: skip
+    missing = [sp.label for sp in specs if sp.key not in trained]
+    if missing:
+        raise RuntimeError(f"no FINISHED evaluation run for {missing[:3]} ({len(missing)} in all): run the study first")
+    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=Path(s["cache"]))
+    todo = [sp for sp in specs if tracker.find(untrained_key(sp)) is None]
+    results = []
+    if todo:
+        with sweep._backend(s["launcher"], s["n_jobs"]) as n_jobs:  # the sweep's workers (local or Dask)
+            results = Parallel(n_jobs=n_jobs)(delayed(evaluate_untrained)(sp) for sp in todo)
+    for sp, result in zip(todo, results, strict=True):
+        with tempfile.TemporaryDirectory() as folder:
+            pd.DataFrame(result["episodes"]).to_csv(Path(folder) / "episodes.csv", index=False)
+            which = {"agent": "untrained", "evaluate_key": sp.key}
+            record = {"key": untrained_key(sp), "kind": KIND, "label": sp.label.replace("evaluate", "untrained", 1),
+                      "code_version": code_version(), "upstream": [], "metrics": result["metrics"],
+                      "config": {**_jsonable(sp.keyed), **which},
+                      "resolved": {**_jsonable(sp.resolved), **which} if sp.resolved else None}  # fmt: skip
+            tags = {**sweep._tags(sp), "agent": "untrained", "trained_run": trained[sp.key]}
+            tracker.log_job(record, Path(folder), parent_run_id, tags)
+    return [tracker.find(untrained_key(sp)) for sp in specs]
+
+
+def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
+    """Every episode of the trained and the untrained evaluations, read from the runs' ``episodes.csv``."""
+    import mlflow
+    import pandas as pd
+
+    from pipelines.aggregate import finished_runs
+
+    s = plan.settings
+    specs = _specs(plan, scenarios)
+    uri, experiment = s["tracking_uri"], s["experiment"]
+    runs = {r.data.tags["config_hash"]: r for r in finished_runs(uri, experiment, "evaluate", {sp.key for sp in specs})}
+    runs.update({r.data.tags["config_hash"]: r
+                 for r in finished_runs(uri, experiment, KIND, {untrained_key(sp) for sp in specs})})  # fmt: skip
+    frames = []
+    with tempfile.TemporaryDirectory() as folder:
+        for sp in specs:
+            for agent, key in (("trained", sp.key), ("untrained", untrained_key(sp))):
+                if key not in runs:
+                    raise RuntimeError(f"no FINISHED {agent} run for {sp.label}: run pipelines.learning.run first")
+                run_id = runs[key].info.run_id
+                path = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="episodes.csv",
+                                                           dst_path=str(Path(folder, run_id)), tracking_uri=uri)  # fmt: skip
+                table = pd.read_csv(path)
+                table.insert(0, "run_id", run_id)
+                table.insert(0, "agent", agent)
+                table.insert(0, "seed", sp.job.seed)
+                table.insert(0, "scenario", sp.job.scenario)
+                table.insert(0, "model", sp.job.model)
+                frames.append(table)
+    return pd.concat(frames, ignore_index=True)
+
+
+def mcnemar_p(only_first: int, only_second: int) -> float:
+    """Two-sided exact McNemar p-value from the discordant pairs (1 when there are none)."""
+    from scipy.stats import binomtest
+
+    n = only_first + only_second
+    return 1.0 if n == 0 else float(binomtest(only_first, n, 0.5).pvalue)
+
+
+def summarise(episodes) -> Any:
+    """One row per (model, scenario): both agents' rates on the paired episodes and McNemar's p for each outcome."""
+    import pandas as pd
+
+    index = ["model", "scenario", "seed", "episode"]
+    wide = episodes.pivot_table(index=index, columns="agent", values=["collision", "goal", "timeout",
+                                                                      "uncertainty_sum_var"])  # fmt: skip
+    rows = []
+    for (model, scenario), group in wide.groupby(level=["model", "scenario"]):
+        row: dict[str, Any] = {"model": model, "scenario": scenario, "episodes": len(group),
+                               "seeds": group.index.get_level_values("seed").nunique()}  # fmt: skip
+        for outcome in ("collision", "goal", "timeout", "uncertainty_sum_var"):
+            for agent in ("untrained", "trained"):
+                row[f"{agent}_{outcome}" + ("" if outcome == "uncertainty_sum_var" else "_rate")] = float(
+                    group[(outcome, agent)].mean()
+                )
+        for outcome in ("collision", "goal"):
+            a, b = group[(outcome, "untrained")].astype(bool), group[(outcome, "trained")].astype(bool)
+            row[f"{outcome}_only_untrained"], row[f"{outcome}_only_trained"] = int((a & ~b).sum()), int((~a & b).sum())
+            row[f"{outcome}_p"] = mcnemar_p(row[f"{outcome}_only_untrained"], row[f"{outcome}_only_trained"])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def verdicts(summary) -> list[str]:
+    """The criterion, per row of :func:`summarise`: fewer collisions (p < ALPHA) and goals in most episodes."""
+    lines = []
+    for row in summary.itertuples():
+        fewer = row.trained_collision_rate < row.untrained_collision_rate and row.collision_p < ALPHA
+        most = row.trained_goal_rate > 0.5
+        verdict = "PASS" if fewer and most else "FAIL"
+        why = []
+        if not fewer:
+            why.append(f"collisions not clearly fewer (p = {row.collision_p:.2g})")
+        if not most:
+            why.append(f"goals in {row.trained_goal_rate:.1%} of episodes")
+        lines.append(f"- **{verdict}** {row.model}, {row.scenario}: collisions {row.untrained_collision_rate:.1%} "
+                     f"untrained -> {row.trained_collision_rate:.1%} trained (McNemar p = {row.collision_p:.2g}), "
+                     f"goals {row.untrained_goal_rate:.1%} -> {row.trained_goal_rate:.1%}, over {row.episodes} "
+                     f"paired episodes ({row.seeds} sessions)" + (f": {'; '.join(why)}" if why else ""))  # fmt: skip
+    return lines
+
+
+def write(episodes, out: Path, title: str) -> list[Path]:
+    """``learning.csv`` (the summary) and ``learning.md`` (table and verdicts) in ``out``."""
+    summary = summarise(episodes)
+    out.mkdir(parents=True, exist_ok=True)
+    csv, md = out / "learning.csv", out / "learning.md"
+    summary.to_csv(csv, index=False)
+    shown = summary[["model", "scenario", "episodes", "untrained_collision_rate", "trained_collision_rate",
+                     "collision_p", "untrained_goal_rate", "trained_goal_rate", "goal_p",
+                     "untrained_uncertainty_sum_var", "trained_uncertainty_sum_var"]]  # fmt: skip
+    md.write_text(
+        f"# Does training help? {title}\n\n"
+        "Each trained agent against an untrained ensemble (fresh initialisation, seeded from the session seed) with\n"
+        "the same cost weights, on the same episodes (the evaluation seed of each session); p-values are McNemar's\n"
+        f"exact test on the paired episodes. Criterion: the trained agent collides clearly less (p < {ALPHA}) and\n"
+        "reaches the goal in most episodes.\n\n"
+        + shown.to_markdown(index=False, floatfmt=".4g") + "\n\n" + "\n".join(verdicts(summary)) + "\n"
+    )
+    return [csv, md]

@@ -1,0 +1,48 @@
+"""The paired comparison of trained and untrained agents (pipelines.learning) on synthetic episodes."""
+
+import pandas as pd
+import pytest
+
+from pipelines import learning
+
+
+def episodes(untrained_collisions: int, trained_collisions: int, trained_goals: int, n: int = 100) -> pd.DataFrame:
+    rows = []
+    for agent, collisions, goals in (("untrained", untrained_collisions, n - untrained_collisions),
+                                     ("trained", trained_collisions, trained_goals)):  # fmt: skip
+        for e in range(n):
+            collided, reached = e < collisions, collisions <= e < collisions + goals
+            rows.append({"model": "aware", "scenario": "train", "seed": e % 4, "episode": e // 4, "agent": agent,
+                         "collision": collided, "goal": reached, "timeout": not (collided or reached),
+                         "uncertainty_sum_var": 0.01})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_mcnemar_p_is_the_exact_two_sided_binomial_tail():
+    assert learning.mcnemar_p(0, 0) == 1.0
+    assert learning.mcnemar_p(5, 5) == 1.0
+    assert learning.mcnemar_p(20, 0) == pytest.approx(2 * 0.5**20)
+    assert learning.mcnemar_p(0, 20) == learning.mcnemar_p(20, 0)
+
+
+def test_summary_pairs_episodes_and_counts_discordant_ones():
+    row = learning.summarise(episodes(20, 0, 95)).iloc[0]
+    assert row["episodes"] == 100 and row["seeds"] == 4
+    assert row["untrained_collision_rate"] == 0.2 and row["trained_collision_rate"] == 0.0
+    assert (row["collision_only_untrained"], row["collision_only_trained"]) == (20, 0)
+    assert row["trained_goal_rate"] == 0.95 and row["trained_timeout_rate"] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(
+    ("untrained", "trained", "goals", "verdict", "reason"),
+    [
+        (20, 0, 95, "PASS", None),
+        (20, 0, 40, "FAIL", "goals in 40.0% of episodes"),  # safe by not arriving
+        (2, 0, 98, "FAIL", "collisions not clearly fewer"),  # too few discordant episodes to tell
+        (5, 9, 80, "FAIL", "collisions not clearly fewer"),  # more collisions after training
+    ],
+)
+def test_the_verdict_needs_clearly_fewer_collisions_and_most_goals(untrained, trained, goals, verdict, reason):
+    (line,) = learning.verdicts(learning.summarise(episodes(untrained, trained, goals)))
+    assert line.startswith(f"- **{verdict}** aware, train")
+    assert reason is None or reason in line
