@@ -202,6 +202,9 @@ def write(episodes, out: Path, title: str) -> list[Path]:
         "the same cost weights, on the same episodes (the evaluation seed of each session); p-values are McNemar's\n"
         f"exact test on the paired episodes. Criterion: the trained agent collides clearly less (p < {ALPHA}) and\n"
         "reaches the goal in most episodes.\n\n"
-        + shown.to_markdown(index=False, floatfmt=".4g") + "\n\n" + "\n".join(verdicts(summary)) + "\n"
+        + shown.to_markdown(index=False, floatfmt=".4g")
+        + "\n\n"
+        + "\n".join(verdicts(summary))
+        + "\n"
     )
     return [csv, md]

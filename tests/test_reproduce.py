@@ -157,7 +157,12 @@ def test_learning_finds_its_runs_instead_of_running_them_again(smoke_run, tmp_pa
     out, uri = smoke_run
     tmp = out.parent
     study = reproduce.load_study("table1")
-    extra = ["progress=false", f"paths.cache={tmp / 'cache'}", f"tracking.uri={uri}", f"tracking.artifact_root={tmp / 'art'}"]
+    extra = [
+        "progress=false",
+        f"paths.cache={tmp / 'cache'}",
+        f"tracking.uri={uri}",
+        f"tracking.artifact_root={tmp / 'art'}",
+    ]
     plan = sweep.plan(study.overrides("smoke", 2, 1, extra), prepare=False)
     client = MlflowClient(tracking_uri=uri)
     experiment = client.get_experiment_by_name("paper").experiment_id
