@@ -8,10 +8,16 @@ same dropout seed and the same episodes. So every episode is run twice, once by
 each agent, and the two are compared pairwise: McNemar's exact test on the
 episodes where only one of the two collided (or reached the goal).
 
-Each untrained evaluation is a child run (tag ``kind = evaluate_untrained``,
-``trained_run`` = the trained evaluation's run id) of the study's parent run,
-with its ``episodes.csv``; a finished one is found by its key and not run again.
-Everything summarised is read back from the MLflow runs' ``episodes.csv``.
+For a model with a variance penalty (lambda_v != 0 at evaluation) the trained
+ensemble is also evaluated with lambda_v = 0 on the same episodes
+(``without_variance``): it separates what the collision model has learnt from
+what the variance term makes of it.
+
+Each such evaluation is a child run (tag ``kind`` = ``evaluate_untrained`` or
+``evaluate_without_variance``, ``agent``, and ``trained_run`` = the trained
+evaluation's run id) of the study's parent run, with its ``episodes.csv``; a
+finished one is found by its key and not run again. Everything summarised is read
+back from the MLflow runs' ``episodes.csv``.
 
 ``summarise`` gives one row per (model, scenario): episodes, the two agents'
 collision, goal and timeout rates and mean per-step variance sum, and the two
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -30,38 +37,59 @@ from typing import Any
 from pipelines import sweep
 from pipelines.jobs import JobSpec, _eval_seed, _jsonable, code_version
 
-__all__ = ["KIND", "SCENARIOS", "evaluate_untrained", "load_episodes", "run", "summarise", "untrained_key", "write"]
+__all__ = ["COUNTERPARTS", "KIND", "SCENARIOS", "counterpart_key", "evaluate_counterpart", "load_episodes", "run",
+           "summarise", "untrained_key", "verdicts", "write"]  # fmt: skip
 
-KIND = "evaluate_untrained"
+#: Counterparts of a trained evaluation, and the MLflow run kind of each: ``untrained`` (a fresh
+#: ensemble, the job's lambda_v) for every model; ``without_variance`` (the trained ensemble with
+#: lambda_v = 0) for models that use a variance penalty, to tell its part from the model's.
+COUNTERPARTS = {"untrained": "evaluate_untrained", "without_variance": "evaluate_without_variance"}
+KIND = COUNTERPARTS["untrained"]
 SCENARIOS = ("train", "noise")
 #: "clearly less": McNemar's exact test on the paired episodes below this p-value
 ALPHA = 0.01
 _DRIVER = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
 
 
-def untrained_key(spec: JobSpec) -> str:
-    """The untrained counterpart's key: the trained evaluation's key (job config and code) and this module."""
-    payload = {"kind": KIND, "evaluate": spec.key, "driver": _DRIVER}
+def counterpart_key(spec: JobSpec, agent: str) -> str:
+    """A counterpart's key: the trained evaluation's key (job config and code), the agent and this module."""
+    payload = {"kind": COUNTERPARTS[agent], "evaluate": spec.key, "driver": _DRIVER}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 
-def evaluate_untrained(spec: JobSpec) -> dict[str, Any]:
-    """Evaluate a fresh ensemble on the episodes of evaluation job ``spec``: its metrics and episode table."""
+def untrained_key(spec: JobSpec) -> str:
+    return counterpart_key(spec, "untrained")
+
+
+def _agents(spec: JobSpec) -> tuple[str, ...]:
+    return ("untrained", "without_variance") if spec.job.eval_lambda_var != 0 else ("untrained",)
+
+
+def evaluate_counterpart(spec: JobSpec, agent: str) -> dict[str, Any]:
+    """Evaluate ``agent`` on the episodes of evaluation job ``spec``: its metrics and episode table."""
     import torch
 
+    from pipelines.jobs import verified_bytes
     from safenav.agent import EnsembleAgent
-    from safenav.ensemble import LSTMEnsemble
+    from safenav.ensemble import LSTMEnsemble, load_ensemble
     from safenav.mpc import CostWeights
     from safenav.training import rollout
 
     torch.set_num_threads(1)
     job = spec.job
-    ensemble = LSTMEnsemble(job.ensemble, generator=torch.Generator().manual_seed(job.seed))
-    weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
+    if agent == "untrained":
+        ensemble = LSTMEnsemble(job.ensemble, generator=torch.Generator().manual_seed(job.seed))
+        lambda_var = job.eval_lambda_var
+    elif agent == "without_variance":
+        ensemble = load_ensemble(verified_bytes(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
+        lambda_var = 0.0
+    else:
+        raise ValueError(f"unknown counterpart {agent!r}; valid: {list(COUNTERPARTS)}")
+    weights = CostWeights(lambda_var, job.train.lambda_coll, job.train.lambda_goal)
     seed = _eval_seed(job)  # the trained evaluation's episodes and dropout seed
-    agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
-                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
+    policy = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
+                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    batch = rollout(policy, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
                     options=job.reset_options())  # fmt: skip
     return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}, "episodes": batch.episode_table()}
 
@@ -71,7 +99,7 @@ def _specs(plan: sweep.Plan, scenarios: tuple[str, ...]) -> list[JobSpec]:
 
 
 def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENARIOS) -> list[str]:
-    """Evaluate (or find) the untrained counterpart of each evaluation in ``scenarios``; their run ids."""
+    """Evaluate (or find) the counterparts of each evaluation in ``scenarios``; their run ids."""
     import pandas as pd
     from joblib import Parallel, delayed
 
@@ -86,26 +114,27 @@ def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENA
     if missing:
         raise RuntimeError(f"no FINISHED evaluation run for {missing[:3]} ({len(missing)} in all): run the study first")
     tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=Path(s["cache"]))
-    todo = [sp for sp in specs if tracker.find(untrained_key(sp)) is None]
+    wanted = [(sp, agent) for sp in specs for agent in _agents(sp)]
+    todo = [(sp, agent) for sp, agent in wanted if tracker.find(counterpart_key(sp, agent)) is None]
     results = []
     if todo:
         with sweep._backend(s["launcher"], s["n_jobs"]) as n_jobs:  # the sweep's workers (local or Dask)
-            results = Parallel(n_jobs=n_jobs)(delayed(evaluate_untrained)(sp) for sp in todo)
-    for sp, result in zip(todo, results, strict=True):
+            results = Parallel(n_jobs=n_jobs)(delayed(evaluate_counterpart)(sp, agent) for sp, agent in todo)
+    for (sp, agent), result in zip(todo, results, strict=True):
         with tempfile.TemporaryDirectory() as folder:
             pd.DataFrame(result["episodes"]).to_csv(Path(folder) / "episodes.csv", index=False)
-            which = {"agent": "untrained", "evaluate_key": sp.key}
-            record = {"key": untrained_key(sp), "kind": KIND, "label": sp.label.replace("evaluate", "untrained", 1),
-                      "code_version": code_version(), "upstream": [], "metrics": result["metrics"],
-                      "config": {**_jsonable(sp.keyed), **which},
+            which = {"agent": agent, "evaluate_key": sp.key}
+            record = {"key": counterpart_key(sp, agent), "kind": COUNTERPARTS[agent],
+                      "label": sp.label.replace("evaluate", agent, 1), "code_version": code_version(),
+                      "upstream": [], "metrics": result["metrics"], "config": {**_jsonable(sp.keyed), **which},
                       "resolved": {**_jsonable(sp.resolved), **which} if sp.resolved else None}  # fmt: skip
-            tags = {**sweep._tags(sp), "agent": "untrained", "trained_run": trained[sp.key]}
+            tags = {**sweep._tags(sp), "agent": agent, "trained_run": trained[sp.key]}
             tracker.log_job(record, Path(folder), parent_run_id, tags)
-    return [tracker.find(untrained_key(sp)) for sp in specs]
+    return [tracker.find(counterpart_key(sp, agent)) for sp, agent in wanted]
 
 
 def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
-    """Every episode of the trained and the untrained evaluations, read from the runs' ``episodes.csv``."""
+    """Every episode of the trained evaluations and their counterparts, read from the runs' ``episodes.csv``."""
     import mlflow
     import pandas as pd
 
@@ -115,12 +144,14 @@ def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
     specs = _specs(plan, scenarios)
     uri, experiment = s["tracking_uri"], s["experiment"]
     runs = {r.data.tags["config_hash"]: r for r in finished_runs(uri, experiment, "evaluate", {sp.key for sp in specs})}
-    runs.update({r.data.tags["config_hash"]: r
-                 for r in finished_runs(uri, experiment, KIND, {untrained_key(sp) for sp in specs})})  # fmt: skip
+    for agent, kind in COUNTERPARTS.items():
+        keys = {counterpart_key(sp, agent) for sp in specs}
+        runs.update({r.data.tags["config_hash"]: r for r in finished_runs(uri, experiment, kind, keys)})
     frames = []
     with tempfile.TemporaryDirectory() as folder:
         for sp in specs:
-            for agent, key in (("trained", sp.key), ("untrained", untrained_key(sp))):
+            for agent in ("trained", *_agents(sp)):
+                key = sp.key if agent == "trained" else counterpart_key(sp, agent)
                 if key not in runs:
                     raise RuntimeError(f"no FINISHED {agent} run for {sp.label}: run pipelines.learning.run first")
                 run_id = runs[key].info.run_id
@@ -156,9 +187,10 @@ def summarise(episodes) -> Any:
         row: dict[str, Any] = {"model": model, "scenario": scenario, "episodes": len(group),
                                "seeds": group.index.get_level_values("seed").nunique()}  # fmt: skip
         for outcome in ("collision", "goal", "timeout", "uncertainty_sum_var"):
-            for agent in ("untrained", "trained"):
-                row[f"{agent}_{outcome}" + ("" if outcome == "uncertainty_sum_var" else "_rate")] = float(
-                    group[(outcome, agent)].mean()
+            for agent in ("untrained", "trained", "without_variance"):
+                column = group.get((outcome, agent))
+                row[f"{agent}_{outcome}" + ("" if outcome == "uncertainty_sum_var" else "_rate")] = (
+                    math.nan if column is None or column.isna().all() else float(column.mean())
                 )
         for outcome in ("collision", "goal"):
             a, b = group[(outcome, "untrained")].astype(bool), group[(outcome, "trained")].astype(bool)
@@ -195,13 +227,15 @@ def write(episodes, out: Path, title: str) -> list[Path]:
     summary.to_csv(csv, index=False)
     shown = summary[["model", "scenario", "episodes", "untrained_collision_rate", "trained_collision_rate",
                      "collision_p", "untrained_goal_rate", "trained_goal_rate", "goal_p",
-                     "untrained_uncertainty_sum_var", "trained_uncertainty_sum_var"]]  # fmt: skip
+                     "untrained_uncertainty_sum_var", "trained_uncertainty_sum_var",
+                     "without_variance_collision_rate", "without_variance_goal_rate"]]  # fmt: skip
     md.write_text(
         f"# Does training help? {title}\n\n"
         "Each trained agent against an untrained ensemble (fresh initialisation, seeded from the session seed) with\n"
         "the same cost weights, on the same episodes (the evaluation seed of each session); p-values are McNemar's\n"
         f"exact test on the paired episodes. Criterion: the trained agent collides clearly less (p < {ALPHA}) and\n"
-        "reaches the goal in most episodes.\n\n"
+        "reaches the goal in most episodes. `without_variance`: the trained ensemble with lambda_v = 0 on the same\n"
+        "episodes (models with a variance penalty only): the collision model's own behaviour.\n\n"
         + shown.to_markdown(index=False, floatfmt=".4g")
         + "\n\n"
         + "\n".join(verdicts(summary))

@@ -145,6 +145,9 @@ def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_epis
             for agent, r in (("untrained", run), ("trained", trained)):
                 rates.setdefault((tags["model"], tags["scenario"], agent), []).append(
                     r.data.metrics["eval/collision_rate"])  # fmt: skip
+        without = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate_without_variance'")
+        assert {r.data.tags["model"] for r in without} == {"aware"} and len(without) == 2 * 2
+        assert summary.groupby("model")["without_variance_goal_rate"].count().to_dict() == {"aware": 2, "unaware": 0}
         for row in summary.itertuples():
             for agent in ("untrained", "trained"):
                 expected = sum(rates[(row.model, row.scenario, agent)]) / 2
@@ -166,11 +169,16 @@ def test_learning_finds_its_runs_instead_of_running_them_again(smoke_run, tmp_pa
     plan = sweep.plan(study.overrides("smoke", 2, 1, extra), prepare=False)
     client = MlflowClient(tracking_uri=uri)
     experiment = client.get_experiment_by_name("paper").experiment_id
-    before = {r.info.run_id for r in client.search_runs([experiment], filter_string="tags.kind = 'evaluate_untrained'")}
+
+    def counterparts() -> set[str]:
+        return {r.info.run_id for kind in learning.COUNTERPARTS.values()
+                for r in client.search_runs([experiment], filter_string=f"tags.kind = '{kind}'")}  # fmt: skip
+
+    before = counterparts()
+    assert len(before) == 8 + 4  # untrained for every evaluation, without_variance for the aware ones
     parent = client.search_runs([experiment], filter_string="tags.kind = 'sweep'")[0].info.run_id
     assert set(learning.run(plan, parent)) == before
-    after = {r.info.run_id for r in client.search_runs([experiment], filter_string="tags.kind = 'evaluate_untrained'")}
-    assert after == before
+    assert counterparts() == before
     # A plan whose evaluations were never run is refused before anything is evaluated.
     fresh = sweep.plan(study.overrides("smoke", 3, 1, extra), prepare=False)
     with pytest.raises(RuntimeError, match=r"no FINISHED evaluation run for .*seed=2.*run the study first"):
