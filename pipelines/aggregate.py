@@ -123,23 +123,6 @@ def summarize(runs):
     return pd.DataFrame(out)
 
 
-def plot_collisions(runs, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import seaborn as sns
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    sns.barplot(data=runs, x="scenario", y="collision_rate", hue="model", errorbar=("ci", 95), ax=ax)
-    ax.set_xlabel("test scenario")
-    ax.set_ylabel("collision rate (fraction of episodes)")
-    ax.set_title("Collisions per scenario (bars: mean over seeds, 95 % CI)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     try:
@@ -158,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarize(runs)
     summary.to_csv(out / "summary.csv", index=False)
     (out / "summary.md").write_text(summary.to_markdown(index=False, floatfmt=".4g") + "\n")
+    from pipelines.paper_results import plot_collisions  # the same two-panel figure as make reproduce's
+
     plot_collisions(runs, out / "collisions.png")
     print(f"{len(runs)} evaluation runs -> {out}/summary.csv, summary.md, runs.csv, collisions.png")
     return 0

@@ -106,12 +106,17 @@ def plot_collisions(runs, path: Path) -> None:
     import matplotlib.pyplot as plt
     import seaborn as sns
 
-    order = list(PAPER_TABLE1)
+    present = set(runs["scenario"])
+    order = [s for s in PAPER_TABLE1 if s in present] + sorted(present - set(PAPER_TABLE1))
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    sns.barplot(data=runs, x="scenario", y="collision_rate", hue="model", order=order, errorbar=("ci", 95), ax=axes[0])
+    sns.barplot(
+        data=runs, x="scenario", y="collision_rate", hue="model", order=order, errorbar=("ci", 95), seed=0, ax=axes[0]
+    )
     axes[0].set_ylabel("collision rate (fraction of episodes)")
     axes[0].set_title("Collisions per scenario (mean over seeds, 95 % CI)")
-    sns.barplot(data=runs, x="scenario", y="time_to_goal", hue="model", order=order, errorbar=("ci", 95), ax=axes[1])
+    sns.barplot(
+        data=runs, x="scenario", y="time_to_goal", hue="model", order=order, errorbar=("ci", 95), seed=0, ax=axes[1]
+    )
     axes[1].set_ylabel("time to goal (s, successful episodes)")
     axes[1].set_title("Time to goal")
     for ax in axes:
@@ -219,7 +224,7 @@ def plot_local_minima(curves, path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, (layout, where) in zip(axes, (("easy", 6), ("challenging", 2)), strict=True):
         sel = data[data["layout"] == layout]
-        sns.lineplot(data=sel, x="cycle", y="collision_rate", hue="schedule", errorbar=("ci", 95), ax=ax,
+        sns.lineplot(data=sel, x="cycle", y="collision_rate", hue="schedule", errorbar=("ci", 95), seed=0, ax=ax,
                      hue_order=sorted(data["schedule"].unique()))  # fmt: skip
         if layout == "challenging":
             ax.axhline(0.8, color="grey", ls=":", lw=1, label="paper: constant ends ~80 %")

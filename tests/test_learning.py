@@ -46,3 +46,15 @@ def test_the_verdict_needs_clearly_fewer_collisions_and_most_goals(untrained, tr
     (line,) = learning.verdicts(learning.summarise(episodes(untrained, trained, goals)))
     assert line.startswith(f"- **{verdict}** aware, train")
     assert reason is None or reason in line
+
+
+def test_the_collision_figure_is_the_same_file_when_drawn_twice(tmp_path):
+    # seaborn bootstraps its 95 % bands: seeded, a redrawn figure is byte-identical.
+    from pipelines.paper_results import plot_collisions
+
+    rng = __import__("numpy").random.default_rng(0)
+    runs = pd.DataFrame({"scenario": ["train", "noise"] * 10, "model": ["aware"] * 10 + ["unaware"] * 10,
+                         "collision_rate": rng.random(20), "time_to_goal": 5 + rng.random(20)})  # fmt: skip
+    plot_collisions(runs, tmp_path / "a.png")
+    plot_collisions(runs, tmp_path / "b.png")
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
