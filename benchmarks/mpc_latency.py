@@ -5,7 +5,9 @@ Prints the figures and writes results/benchmarks/mpc_latency.json: ``median_ms``
 cost and argmin included); ``naive_median_ms``, the same decision made by a Python
 loop over the 100 forward passes of per-member ``nn.LSTM`` modules with dropout;
 ``speedup`` (naive / ours); and ``batched_decisions_per_s`` with 64 episodes
-decided in one call. Targets: median <= 1.0 ms, speedup >= 20, >= 20,000 decisions/s.
+decided in one call, with the median time of that call's parts (``batched_breakdown_ms``:
+drawing the masks, the compiled kernel, the mean and variance). Targets: median <= 1.0 ms,
+speedup >= 20, >= 20,000 decisions/s.
 The window has a fixed length, so a decision costs the same at every step of an episode.
 
     python benchmarks/mpc_latency.py [--decisions 1500]
@@ -93,6 +95,30 @@ def main() -> None:
         return rates
 
     batched = batched_rate(ensemble)
+
+    def batched_breakdown(model: LSTMEnsemble) -> dict[str, float]:
+        """Median ms of the parts of one 64-episode call: masks, the compiled kernel, mean and variance."""
+        from safenav.ensemble import sample_mean_and_variance
+
+        gen = torch.Generator().manual_seed(2)
+        hist = torch.as_tensor(rng.normal(size=(BATCH, cfg.history_length, cfg.input_size)), dtype=torch.float32)
+        valid = torch.ones(BATCH, cfg.history_length, dtype=torch.bool)
+        obs_t = torch.as_tensor(batch_obs)
+        parts: dict[str, list[float]] = {"masks": [], "kernel": [], "mean_variance": []}
+        with torch.inference_mode():
+            for _ in range(max(5, args.decisions // 30)):
+                t0 = time.perf_counter()
+                masks = model.draw_masks(cfg.num_dropout_samples * BATCH, gen)
+                t1 = time.perf_counter()
+                samples = model._compiled_samples(hist, valid, obs_t, masks)
+                t2 = time.perf_counter()
+                sample_mean_and_variance(samples)
+                t3 = time.perf_counter()
+                for name, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+                    parts[name].append(dt * 1e3)
+        return {name: _common.median(v) for name, v in parts.items()}
+
+    breakdown = batched_breakdown(ensemble)
     # The same weights with dropout on the output only: each member's LSTM then runs
     # once per episode and the 20 output masks make the samples.
     output_only = LSTMEnsemble(EnsembleConfig(dropout_sites=("output",)))
@@ -105,6 +131,8 @@ def main() -> None:
         "speedup": _common.median(naive) / _common.median(ours),
         "batched_decisions_per_s": _common.median(batched),
         "batched_decisions_per_s_output_only": _common.median(batched_output_only),
+        "batched_call_ms": BATCH / _common.median(batched) * 1e3,
+        "batched_breakdown_ms": breakdown,
         "dropout_sites": list(cfg.dropout_sites),
         "batch": BATCH,
         "samples": cfg.num_members * cfg.num_dropout_samples,
@@ -123,6 +151,10 @@ def main() -> None:
         f"batched ({BATCH} episodes per call): {figures['batched_decisions_per_s']:,.0f} decisions/s (target >= 20,000)"
     )
     print(f"  with dropout on the output only: {figures['batched_decisions_per_s_output_only']:,.0f} decisions/s")
+    print(
+        f"  one call of {BATCH}: {figures['batched_call_ms']:.1f} ms; of it (medians, ms): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in breakdown.items())
+    )
     print(f"written to {path}")
 
 

@@ -28,6 +28,7 @@ clearly less, p < 0.01, and reaches the goal in most episodes).
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import math
 import tempfile
@@ -35,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from pipelines import sweep
-from pipelines.jobs import JobSpec, _eval_seed, _jsonable, code_version
+from pipelines.jobs import JobSpec, _eval_seed, _jsonable
 
 __all__ = ["COUNTERPARTS", "KIND", "SCENARIOS", "counterpart_key", "evaluate_counterpart", "load_episodes", "run",
            "summarise", "untrained_key", "verdicts", "write"]  # fmt: skip
@@ -48,12 +49,13 @@ KIND = COUNTERPARTS["untrained"]
 SCENARIOS = ("train", "noise")
 #: "clearly less": McNemar's exact test on the paired episodes below this p-value
 ALPHA = 0.01
-_DRIVER = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
 
 
 def counterpart_key(spec: JobSpec, agent: str) -> str:
-    """A counterpart's key: the trained evaluation's key (job config and code), the agent and this module."""
-    payload = {"kind": COUNTERPARTS[agent], "evaluate": spec.key, "driver": _DRIVER}
+    """A counterpart's key: the trained evaluation's key (job config and code), the agent and the code that runs it."""
+    if agent not in COUNTERPARTS:
+        raise ValueError(f"unknown counterpart {agent!r}; valid: {list(COUNTERPARTS)}")
+    payload = {"kind": COUNTERPARTS[agent], "evaluate": spec.key, "driver": _evaluator_version()}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 
@@ -94,13 +96,21 @@ def evaluate_counterpart(spec: JobSpec, agent: str) -> dict[str, Any]:
     return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}, "episodes": batch.episode_table()}
 
 
+def _evaluator_version() -> str:
+    """Hash of :func:`evaluate_counterpart`'s source: editing the summary or the report reruns nothing."""
+    return hashlib.sha256(inspect.getsource(evaluate_counterpart).encode()).hexdigest()[:16]
+
+
 def _specs(plan: sweep.Plan, scenarios: tuple[str, ...]) -> list[JobSpec]:
+    known = {spec.job.scenario for spec in plan.evaluations}
+    unknown = [s for s in scenarios if s not in known]
+    if unknown:
+        raise ValueError(f"scenario(s) {unknown} are not evaluated by this study; valid: {sorted(known)}")
     return [spec for spec in plan.evaluations if spec.job.scenario in scenarios]
 
 
 def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENARIOS) -> list[str]:
     """Evaluate (or find) the counterparts of each evaluation in ``scenarios``; their run ids."""
-    import pandas as pd
     from joblib import Parallel, delayed
 
     from pipelines.aggregate import finished_runs
@@ -116,21 +126,30 @@ def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENA
     tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=Path(s["cache"]))
     wanted = [(sp, agent) for sp in specs for agent in _agents(sp)]
     todo = [(sp, agent) for sp, agent in wanted if tracker.find(counterpart_key(sp, agent)) is None]
-    results = []
     if todo:
         with sweep._backend(s["launcher"], s["n_jobs"]) as n_jobs:  # the sweep's workers (local or Dask)
-            results = Parallel(n_jobs=n_jobs)(delayed(evaluate_counterpart)(sp, agent) for sp, agent in todo)
-    for (sp, agent), result in zip(todo, results, strict=True):
-        with tempfile.TemporaryDirectory() as folder:
-            pd.DataFrame(result["episodes"]).to_csv(Path(folder) / "episodes.csv", index=False)
-            which = {"agent": agent, "evaluate_key": sp.key}
-            record = {"key": counterpart_key(sp, agent), "kind": COUNTERPARTS[agent],
-                      "label": sp.label.replace("evaluate", agent, 1), "code_version": code_version(),
-                      "upstream": [], "metrics": result["metrics"], "config": {**_jsonable(sp.keyed), **which},
-                      "resolved": {**_jsonable(sp.resolved), **which} if sp.resolved else None}  # fmt: skip
-            tags = {**sweep._tags(sp), "agent": agent, "trained_run": trained[sp.key]}
-            tracker.log_job(record, Path(folder), parent_run_id, tags)
+            # Logged as they arrive: an interrupted run keeps what it finished.
+            results = Parallel(n_jobs=n_jobs, return_as="generator")(
+                delayed(evaluate_counterpart)(sp, agent) for sp, agent in todo
+            )
+            for (sp, agent), result in zip(todo, results, strict=True):
+                _log(tracker, sp, agent, result, parent_run_id, trained[sp.key])
     return [tracker.find(counterpart_key(sp, agent)) for sp, agent in wanted]
+
+
+def _log(tracker, sp: JobSpec, agent: str, result: dict[str, Any], parent_run_id: str, trained_run: str) -> None:
+    import pandas as pd
+
+    with tempfile.TemporaryDirectory() as folder:
+        pd.DataFrame(result["episodes"]).to_csv(Path(folder) / "episodes.csv", index=False)
+        which = {"agent": agent, "evaluate_key": sp.key}
+        upstream = list(sp.upstream) if agent == "without_variance" else []  # the trained ensemble's job
+        record = {"key": counterpart_key(sp, agent), "kind": COUNTERPARTS[agent],
+                  "label": sp.label.replace("evaluate", agent, 1), "code_version": sp.code,
+                  "upstream": upstream, "metrics": result["metrics"], "config": {**_jsonable(sp.keyed), **which},
+                  "resolved": {**_jsonable(sp.resolved), **which} if sp.resolved else None}  # fmt: skip
+        tags = {**sweep._tags(sp), "agent": agent, "trained_run": trained_run}
+        tracker.log_job(record, Path(folder), parent_run_id, tags)
 
 
 def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
@@ -175,13 +194,28 @@ def mcnemar_p(only_first: int, only_second: int) -> float:
     return 1.0 if n == 0 else float(binomtest(only_first, n, 0.5).pvalue)
 
 
+def _plain(value: Any) -> Any:
+    return value.item() if hasattr(value, "item") else value
+
+
 def summarise(episodes) -> Any:
     """One row per (model, scenario): both agents' rates on the paired episodes and McNemar's p for each outcome."""
     import pandas as pd
 
     index = ["model", "scenario", "seed", "episode"]
-    wide = episodes.pivot_table(index=index, columns="agent", values=["collision", "goal", "timeout",
-                                                                      "uncertainty_sum_var"])  # fmt: skip
+    values = ["collision", "goal", "timeout", "uncertainty_sum_var"]
+    long = episodes.set_index([*index, "agent"])[values].astype(float)
+    if not long.index.is_unique:  # one row per episode and agent, or the pairing means nothing
+        twice = long.index[long.index.duplicated()][0]
+        raise ValueError(f"episodes must be unique per (model, scenario, seed, episode, agent); {twice} is not")
+    wide = long.unstack("agent")
+    for agent in ("trained", "untrained"):
+        unpaired = wide[("collision", agent)].isna() if ("collision", agent) in wide else pd.Series(True, wide.index)
+        if unpaired.any():
+            first = unpaired[unpaired].index[0]
+            raise ValueError(
+                f"{int(unpaired.sum())} episodes have no {agent} counterpart, e.g. {dict(zip(index, map(_plain, first), strict=True))}"
+            )
     rows = []
     for (model, scenario), group in wide.groupby(level=["model", "scenario"]):
         row: dict[str, Any] = {"model": model, "scenario": scenario, "episodes": len(group),
@@ -189,9 +223,16 @@ def summarise(episodes) -> Any:
         for outcome in ("collision", "goal", "timeout", "uncertainty_sum_var"):
             for agent in ("untrained", "trained", "without_variance"):
                 column = group.get((outcome, agent))
+                if column is not None and column.isna().any() and not column.isna().all():
+                    raise ValueError(f"{model}, {scenario}: {agent} has only some of the episodes")
                 row[f"{agent}_{outcome}" + ("" if outcome == "uncertainty_sum_var" else "_rate")] = (
                     math.nan if column is None or column.isna().all() else float(column.mean())
                 )
+        per_session = (
+            group[[("collision", "untrained"), ("collision", "trained")]].astype(float).groupby(level="seed").mean()
+        )
+        row["sessions_fewer_collisions"] = int((per_session.iloc[:, 1] < per_session.iloc[:, 0]).sum())
+        row["sessions_more_collisions"] = int((per_session.iloc[:, 1] > per_session.iloc[:, 0]).sum())
         for outcome in ("collision", "goal"):
             a, b = group[(outcome, "untrained")].astype(bool), group[(outcome, "trained")].astype(bool)
             row[f"{outcome}_only_untrained"], row[f"{outcome}_only_trained"] = int((a & ~b).sum()), int((~a & b).sum())

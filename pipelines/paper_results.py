@@ -106,16 +106,35 @@ def plot_collisions(runs, path: Path) -> None:
     import matplotlib.pyplot as plt
     import seaborn as sns
 
-    present = set(runs["scenario"])
+    # Sorted rows and a fixed hue order: the same runs, in any order, give the same file.
+    runs = runs.sort_values(["model", "scenario", "seed"], kind="stable").reset_index(drop=True)
+    present = {str(s) for s in runs["scenario"]}
     order = [s for s in PAPER_TABLE1 if s in present] + sorted(present - set(PAPER_TABLE1))
+    hue_order = sorted({str(m) for m in runs["model"]})
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     sns.barplot(
-        data=runs, x="scenario", y="collision_rate", hue="model", order=order, errorbar=("ci", 95), seed=0, ax=axes[0]
+        data=runs,
+        x="scenario",
+        y="collision_rate",
+        hue="model",
+        order=order,
+        hue_order=hue_order,
+        errorbar=("ci", 95),
+        seed=0,
+        ax=axes[0],
     )
     axes[0].set_ylabel("collision rate (fraction of episodes)")
     axes[0].set_title("Collisions per scenario (mean over seeds, 95 % CI)")
     sns.barplot(
-        data=runs, x="scenario", y="time_to_goal", hue="model", order=order, errorbar=("ci", 95), seed=0, ax=axes[1]
+        data=runs,
+        x="scenario",
+        y="time_to_goal",
+        hue="model",
+        order=order,
+        hue_order=hue_order,
+        errorbar=("ci", 95),
+        seed=0,
+        ax=axes[1],
     )
     axes[1].set_ylabel("time to goal (s, successful episodes)")
     axes[1].set_title("Time to goal")
@@ -217,6 +236,7 @@ def plot_local_minima(curves, path: Path) -> None:
     import matplotlib.pyplot as plt
     import seaborn as sns
 
+    curves = curves.sort_values(["layout", "run_id", "cycle"], kind="stable").reset_index(drop=True)
     data = curves.assign(schedule=[
         f"lambda_v = {end:g} constant" if start == end else f"lambda_v {start:g} -> {end:g}"
         for start, end in zip(curves["lambda_var_start"], curves["lambda_var_end"], strict=True)])  # fmt: skip

@@ -54,7 +54,28 @@ def test_the_collision_figure_is_the_same_file_when_drawn_twice(tmp_path):
 
     rng = __import__("numpy").random.default_rng(0)
     runs = pd.DataFrame({"scenario": ["train", "noise"] * 10, "model": ["aware"] * 10 + ["unaware"] * 10,
-                         "collision_rate": rng.random(20), "time_to_goal": 5 + rng.random(20)})  # fmt: skip
+                         "seed": [i // 2 for i in range(10)] * 2, "collision_rate": rng.random(20),
+                         "time_to_goal": 5 + rng.random(20)})  # fmt: skip
     plot_collisions(runs, tmp_path / "a.png")
     plot_collisions(runs, tmp_path / "b.png")
-    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    plot_collisions(runs.iloc[::-1], tmp_path / "c.png")  # MLflow returns runs in no fixed order
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes() == (tmp_path / "c.png").read_bytes()
+
+
+def test_episodes_that_cannot_be_paired_are_refused():
+    frame = episodes(20, 0, 95)
+    with pytest.raises(ValueError, match=r"25 episodes have no untrained counterpart, e.g. .*'seed': 1"):
+        learning.summarise(frame[~((frame["agent"] == "untrained") & (frame["seed"] == 1))])
+    with pytest.raises(ValueError, match=r"episodes must be unique per \(model, scenario, seed, episode, agent\)"):
+        learning.summarise(pd.concat([frame, frame.iloc[:1]]))
+
+
+def test_sessions_are_counted_as_well_as_episodes():
+    row = learning.summarise(episodes(20, 0, 95)).iloc[0]
+    # the 20 untrained collisions are episodes 0-19, spread over the 4 seeds; none trained
+    assert (row["sessions_fewer_collisions"], row["sessions_more_collisions"]) == (4, 0)
+
+
+def test_a_bad_counterpart_names_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown counterpart 'bogus'; valid: \['untrained', 'without_variance'\]"):
+        learning.counterpart_key(None, "bogus")
