@@ -10,7 +10,9 @@ MLflow experiment:
 - ``local_minima``: the static-obstacle layouts x a constant and the increasing lambda_v;
 - ``novelty_1d``: the 1-D regional-novelty sessions;
 - ``gentle`` and ``noncooperative``: investigations of the claims that fail, Table 1 and
-  the collision comparison with lambda_v from -500, and with a pedestrian that never yields.
+  the collision comparison with lambda_v from -500, and with a pedestrian that never yields;
+- ``episode_label``: an investigation of the paper's episode label against our horizon label
+  (unaware model, clean and noisy evaluations).
 
 All studies are planned and checked before any runs. Then everything in ``--out``
 is read back from the studies' FINISHED MLflow runs (only those of this run's jobs):
@@ -46,7 +48,7 @@ from pipelines.jobs import code_version, verified_bytes
 BUDGETS = ("paper", "quick", "smoke")
 STUDIES_DIR = ROOT / "conf" / "studies"
 #: The studies `make reproduce` runs, in order, and what each feeds.
-STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative")
+STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label")
 ROLES = ("paper", "investigation")
 
 
@@ -221,12 +223,14 @@ def study_outputs(out: Path) -> dict[str, list[Path]]:
         "novelty_1d": [out / "novelty_1d.csv", out / "novelty_1d.png"],
         "gentle": sorted((out / "gentle").glob("*")),
         "noncooperative": sorted((out / "noncooperative").glob("*")),
+        "episode_label": sorted((out / "episode_label").glob("*")),
     }  # fmt: skip
     return {name: [p for p in files + common if p.is_file()] for name, files in own.items()}
 
 
 #: The studies whose sessions are checked against untrained agents, and where their report goes.
-LEARNING_STUDIES = {"table1": ".", "gentle": "gentle", "noncooperative": "noncooperative"}
+LEARNING_STUDIES = {"table1": ".", "gentle": "gentle", "noncooperative": "noncooperative",
+                    "episode_label": "episode_label"}  # fmt: skip
 
 
 def learning_all(plans: dict[str, sweep.Plan], outcomes: dict[str, dict], out: Path) -> list[str]:
@@ -265,6 +269,12 @@ def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
         runs.sort_values(["model", "scenario", "seed"]).to_csv(folder / "runs.csv", index=False)
         paper_results.build(runs, None, None, None, folder)
         written.append(f"{name}/ (table1, collisions.png, claims.md, runs.csv)")
+    folder = out / "episode_label"  # one model, two scenarios: no Table 1, only its runs (and learning.md)
+    folder.mkdir(parents=True, exist_ok=True)
+    load_runs(*source("episode_label")).sort_values(["model", "scenario", "seed"]).to_csv(
+        folder / "runs.csv", index=False
+    )
+    written.append("episode_label/runs.csv")
     return written
 
 

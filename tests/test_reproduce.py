@@ -24,10 +24,16 @@ def test_every_output_is_written(smoke_run):
     out, _ = smoke_run
     expected = {"table1.csv", "table1.md", "table1.tex", "collisions.png", "claims.md", "README.md",
                 "local_minima.png", "local_minima.csv", "novelty_1d.png", "novelty_1d.csv", "runs.csv",
-                "regional_uncertainty.png", "trajectories.png", "gentle", "noncooperative"}  # fmt: skip
+                "regional_uncertainty.png", "trajectories.png", "gentle", "noncooperative", "episode_label",
+                "learning.md", "learning.csv"}  # fmt: skip
     assert expected <= {p.name for p in out.iterdir()}
     for name in ("gentle", "noncooperative"):
-        assert {"table1.md", "collisions.png", "claims.md", "runs.csv"} <= {p.name for p in (out / name).iterdir()}
+        assert {"table1.md", "collisions.png", "claims.md", "runs.csv", "learning.md"} <= {
+            p.name for p in (out / name).iterdir()
+        }
+    assert {p.name for p in (out / "episode_label").iterdir()} == {"runs.csv", "learning.csv", "learning.md"}
+    labels = pd.read_csv(out / "episode_label" / "runs.csv")
+    assert set(labels["model"]) == {"unaware"} and sorted(set(labels["scenario"])) == ["noise", "train"]
     table = pd.read_csv(out / "table1.csv")
     assert table["paper_mean"].tolist() == [0.363, 0.820, 1.93, 1.37, 2.41]
     assert (table["seeds"] == 2).all() and table["ours_mean"].notna().all()
@@ -87,7 +93,7 @@ def test_each_study_logs_its_outputs_to_its_parent_run(smoke_run):
     client = MlflowClient(tracking_uri=uri)
     expected = {"paper": {"table1.md", "collisions.png", "trajectories.png"}, "paper_local_minima": {"local_minima.png"},
                 "paper_novelty_1d": {"novelty_1d.png"}, "paper_gentle": {"gentle"},
-                "paper_noncooperative": {"noncooperative"}}  # fmt: skip
+                "paper_noncooperative": {"noncooperative"}, "paper_episode_label": {"episode_label"}}  # fmt: skip
     for experiment, files in expected.items():
         found = client.get_experiment_by_name(experiment)
         parents = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")
@@ -124,15 +130,17 @@ def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
 def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_episodes(smoke_run):
     out, uri = smoke_run
     client = MlflowClient(tracking_uri=uri)
-    for folder, experiment in (("", "paper"), ("gentle", "paper_gentle"), ("noncooperative", "paper_noncooperative")):
+    studies = (("", "paper", 2), ("gentle", "paper_gentle", 2), ("noncooperative", "paper_noncooperative", 2),
+               ("episode_label", "paper_episode_label", 1))  # fmt: skip
+    for folder, experiment, models in studies:
         summary = pd.read_csv(out / folder / "learning.csv")
-        assert sorted(zip(summary["model"], summary["scenario"], strict=True)) == [
-            ("aware", "noise"), ("aware", "train"), ("unaware", "noise"), ("unaware", "train")]  # fmt: skip
+        expected = [("aware", "noise"), ("aware", "train"), ("unaware", "noise"), ("unaware", "train")][-2 * models :]
+        assert sorted(zip(summary["model"], summary["scenario"], strict=True)) == expected
         assert (summary["episodes"] == 2 * 4).all() and (summary["seeds"] == 2).all()  # smoke: 4 episodes per seed
         assert "Criterion" in (out / folder / "learning.md").read_text()
         found = client.get_experiment_by_name(experiment)
         untrained = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate_untrained'")
-        assert len(untrained) == 2 * 2 * 2 and all(r.info.status == "FINISHED" for r in untrained)
+        assert len(untrained) == 2 * 2 * models and all(r.info.status == "FINISHED" for r in untrained)
         parent = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")[0].info.run_id
         rates: dict = {}
         for run in untrained:
@@ -146,8 +154,10 @@ def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_epis
                 rates.setdefault((tags["model"], tags["scenario"], agent), []).append(
                     r.data.metrics["eval/collision_rate"])  # fmt: skip
         without = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate_without_variance'")
-        assert {r.data.tags["model"] for r in without} == {"aware"} and len(without) == 2 * 2
-        assert summary.groupby("model")["without_variance_goal_rate"].count().to_dict() == {"aware": 2, "unaware": 0}
+        aware = 2 * 2 if models == 2 else 0  # without_variance: the aware model's evaluations only
+        assert {r.data.tags["model"] for r in without} <= {"aware"} and len(without) == aware
+        assert summary.groupby("model")["without_variance_goal_rate"].count().get("aware", 0) == aware // 2
+        assert summary.groupby("model")["without_variance_goal_rate"].count().get("unaware", 0) == 0
         for row in summary.itertuples():
             for agent in ("untrained", "trained"):
                 expected = sum(rates[(row.model, row.scenario, agent)]) / 2

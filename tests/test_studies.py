@@ -51,6 +51,20 @@ def test_the_gentle_baseline_shares_the_table1_baseline_sessions(tmp_path):
     assert not keys["table1"]["aware"] & keys["gentle"]["aware"]
 
 
+def test_the_episode_label_study_differs_from_the_table1_baseline_only_in_its_label(tmp_path):
+    plans = {name: sweep.plan(reproduce.load_study(name).overrides("paper", 4, 1, paths(tmp_path)), prepare=False)
+             for name in ("table1", "episode_label")}  # fmt: skip
+    label = plans["episode_label"]
+    assert {(s.job.model, s.job.train.label) for s in label.trains} == {("unaware", "episode")}
+    assert sorted({s.job.scenario for s in label.evaluations}) == ["noise", "train"]
+    baseline = {s.job.seed: s.job for s in plans["table1"].trains if s.job.model == "unaware"}
+    for spec in label.trains:
+        assert spec.job.train == baseline[spec.job.seed].train.__class__(
+            **{**vars(baseline[spec.job.seed].train), "label": "episode"}
+        )
+        assert spec.job.env == baseline[spec.job.seed].env and spec.job.ensemble == baseline[spec.job.seed].ensemble
+
+
 @pytest.mark.parametrize("layout, obstacle_x", [("easy", 6.0), ("challenging", 2.0)])
 def test_a_layout_places_every_episode_the_same(layout, obstacle_x):
     job = build_job(compose_config([f"layout={layout}", "pedestrian=static", "+scenario=train"]))
