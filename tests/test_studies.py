@@ -52,7 +52,7 @@ def test_the_gentle_baseline_shares_the_table1_baseline_sessions(tmp_path):
 
 
 def test_the_episode_label_study_differs_from_the_table1_baseline_only_in_its_label(tmp_path):
-    plans = {name: sweep.plan(reproduce.load_study(name).overrides("paper", 4, 1, paths(tmp_path)), prepare=False)
+    plans = {name: sweep.plan(reproduce.load_study(name).overrides("smoke", 2, 1, paths(tmp_path)), prepare=False)
              for name in ("table1", "episode_label")}  # fmt: skip
     label = plans["episode_label"]
     assert {(s.job.model, s.job.train.label) for s in label.trains} == {("unaware", "episode")}
