@@ -101,7 +101,10 @@ def main() -> None:
         from safenav.ensemble import sample_mean_and_variance
 
         gen = torch.Generator().manual_seed(2)
-        hist = torch.as_tensor(rng.normal(size=(BATCH, cfg.history_length, cfg.input_size)), dtype=torch.float32)
+        hist = torch.zeros(BATCH, cfg.history_length, cfg.input_size)  # as the agent keeps it: obs, one-hot action
+        hist[:, :, : cfg.obs_dim] = torch.as_tensor(batch_obs)[:, None]
+        for t, actions in enumerate(batch_actions):
+            hist[torch.arange(BATCH), t, cfg.obs_dim + torch.as_tensor(actions)] = 1.0
         valid = torch.ones(BATCH, cfg.history_length, dtype=torch.bool)
         obs_t = torch.as_tensor(batch_obs)
         parts: dict[str, list[float]] = {"masks": [], "kernel": [], "mean_variance": []}
