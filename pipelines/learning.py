@@ -269,14 +269,17 @@ def write(episodes, out: Path, title: str) -> list[Path]:
     shown = summary[["model", "scenario", "episodes", "untrained_collision_rate", "trained_collision_rate",
                      "collision_p", "untrained_goal_rate", "trained_goal_rate", "goal_p",
                      "untrained_uncertainty_sum_var", "trained_uncertainty_sum_var",
-                     "without_variance_collision_rate", "without_variance_goal_rate"]]  # fmt: skip
+                     "without_variance_collision_rate", "without_variance_goal_rate",
+                     "sessions_fewer_collisions", "sessions_more_collisions"]]  # fmt: skip
     md.write_text(
         f"# Does training help? {title}\n\n"
         "Each trained agent against an untrained ensemble (fresh initialisation, seeded from the session seed) with\n"
         "the same cost weights, on the same episodes (the evaluation seed of each session); p-values are McNemar's\n"
         f"exact test on the paired episodes. Criterion: the trained agent collides clearly less (p < {ALPHA}) and\n"
         "reaches the goal in most episodes. `without_variance`: the trained ensemble with lambda_v = 0 on the same\n"
-        "episodes (models with a variance penalty only): the collision model's own behaviour.\n\n"
+        "episodes (models with a variance penalty only): the collision model's own behaviour. The test takes the\n"
+        "episodes as independent pairs, but they cluster within sessions: the last two columns count the sessions\n"
+        "whose trained agent collided less, and more, than its untrained counterpart.\n\n"
         + shown.to_markdown(index=False, floatfmt=".4g")
         + "\n\n"
         + "\n".join(verdicts(summary))
