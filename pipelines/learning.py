@@ -27,6 +27,7 @@ clearly less, p < 0.01, and reaches the goal in most episodes).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -38,14 +39,13 @@ from typing import Any
 from pipelines import sweep
 from pipelines.jobs import JobSpec, _eval_seed, _jsonable
 
-__all__ = ["COUNTERPARTS", "KIND", "SCENARIOS", "counterpart_key", "evaluate_counterpart", "load_episodes", "run",
-           "summarise", "untrained_key", "verdicts", "write"]  # fmt: skip
+__all__ = ["COUNTERPARTS", "SCENARIOS", "counterpart_key", "evaluate_counterpart", "load_episodes", "run",
+           "summarise", "verdicts", "write"]  # fmt: skip
 
 #: Counterparts of a trained evaluation, and the MLflow run kind of each: ``untrained`` (a fresh
 #: ensemble, the job's lambda_v) for every model; ``without_variance`` (the trained ensemble with
 #: lambda_v = 0) for models that use a variance penalty, to tell its part from the model's.
 COUNTERPARTS = {"untrained": "evaluate_untrained", "without_variance": "evaluate_without_variance"}
-KIND = COUNTERPARTS["untrained"]
 SCENARIOS = ("train", "noise")
 #: "clearly less": McNemar's exact test on the paired episodes below this p-value
 ALPHA = 0.01
@@ -57,10 +57,6 @@ def counterpart_key(spec: JobSpec, agent: str) -> str:
         raise ValueError(f"unknown counterpart {agent!r}; valid: {list(COUNTERPARTS)}")
     payload = {"kind": COUNTERPARTS[agent], "evaluate": spec.key, "driver": _evaluator_version()}
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
-
-
-def untrained_key(spec: JobSpec) -> str:
-    return counterpart_key(spec, "untrained")
 
 
 def _agents(spec: JobSpec) -> tuple[str, ...]:
@@ -96,6 +92,7 @@ def evaluate_counterpart(spec: JobSpec, agent: str) -> dict[str, Any]:
     return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}, "episodes": batch.episode_table()}
 
 
+@functools.cache
 def _evaluator_version() -> str:
     """Hash of :func:`evaluate_counterpart`'s source: editing the summary or the report reruns nothing."""
     return hashlib.sha256(inspect.getsource(evaluate_counterpart).encode()).hexdigest()[:16]
@@ -125,7 +122,10 @@ def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENA
         raise RuntimeError(f"no FINISHED evaluation run for {missing[:3]} ({len(missing)} in all): run the study first")
     tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=Path(s["cache"]))
     wanted = [(sp, agent) for sp in specs for agent in _agents(sp)]
-    todo = [(sp, agent) for sp, agent in wanted if tracker.find(counterpart_key(sp, agent)) is None]
+    found = _finished(
+        s, {agent: {counterpart_key(sp, agent) for sp, a in wanted if a == agent} for agent in COUNTERPARTS}
+    )
+    todo = [(sp, agent) for sp, agent in wanted if counterpart_key(sp, agent) not in found]
     if todo:
         with sweep._backend(s["launcher"], s["n_jobs"]) as n_jobs:  # the sweep's workers (local or Dask)
             # Logged as they arrive: an interrupted run keeps what it finished.
@@ -133,11 +133,19 @@ def run(plan: sweep.Plan, parent_run_id: str, scenarios: tuple[str, ...] = SCENA
                 delayed(evaluate_counterpart)(sp, agent) for sp, agent in todo
             )
             for (sp, agent), result in zip(todo, results, strict=True):
-                _log(tracker, sp, agent, result, parent_run_id, trained[sp.key])
-    return [tracker.find(counterpart_key(sp, agent)) for sp, agent in wanted]
+                found[counterpart_key(sp, agent)] = _log(tracker, sp, agent, result, parent_run_id, trained[sp.key])
+    return [found[counterpart_key(sp, agent)] for sp, agent in wanted]
 
 
-def _log(tracker, sp: JobSpec, agent: str, result: dict[str, Any], parent_run_id: str, trained_run: str) -> None:
+def _finished(settings: dict[str, Any], keys: dict[str, set[str]]) -> dict[str, str]:
+    """Run id by key of the FINISHED counterpart runs among ``keys`` (per agent): one query per kind."""
+    from pipelines.aggregate import finished_runs
+
+    return {run.data.tags["config_hash"]: run.info.run_id for agent, wanted in keys.items() if wanted
+            for run in finished_runs(settings["tracking_uri"], settings["experiment"], COUNTERPARTS[agent], wanted)}  # fmt: skip
+
+
+def _log(tracker, sp: JobSpec, agent: str, result: dict[str, Any], parent_run_id: str, trained_run: str) -> str:
     import pandas as pd
 
     with tempfile.TemporaryDirectory() as folder:
@@ -149,7 +157,7 @@ def _log(tracker, sp: JobSpec, agent: str, result: dict[str, Any], parent_run_id
                   "upstream": upstream, "metrics": result["metrics"], "config": {**_jsonable(sp.keyed), **which},
                   "resolved": {**_jsonable(sp.resolved), **which} if sp.resolved else None}  # fmt: skip
         tags = {**sweep._tags(sp), "agent": agent, "trained_run": trained_run}
-        tracker.log_job(record, Path(folder), parent_run_id, tags)
+        return tracker.log_job(record, Path(folder), parent_run_id, tags)
 
 
 def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
@@ -162,10 +170,9 @@ def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
     s = plan.settings
     specs = _specs(plan, scenarios)
     uri, experiment = s["tracking_uri"], s["experiment"]
-    runs = {r.data.tags["config_hash"]: r for r in finished_runs(uri, experiment, "evaluate", {sp.key for sp in specs})}
-    for agent, kind in COUNTERPARTS.items():
-        keys = {counterpart_key(sp, agent) for sp in specs}
-        runs.update({r.data.tags["config_hash"]: r for r in finished_runs(uri, experiment, kind, keys)})
+    runs = {r.data.tags["config_hash"]: r.info.run_id
+            for r in finished_runs(uri, experiment, "evaluate", {sp.key for sp in specs})}  # fmt: skip
+    runs.update(_finished(s, {agent: {counterpart_key(sp, agent) for sp in specs} for agent in COUNTERPARTS}))
     frames = []
     with tempfile.TemporaryDirectory() as folder:
         for sp in specs:
@@ -173,7 +180,7 @@ def load_episodes(plan: sweep.Plan, scenarios: tuple[str, ...] = SCENARIOS):
                 key = sp.key if agent == "trained" else counterpart_key(sp, agent)
                 if key not in runs:
                     raise RuntimeError(f"no FINISHED {agent} run for {sp.label}: run pipelines.learning.run first")
-                run_id = runs[key].info.run_id
+                run_id = runs[key]
                 path = mlflow.artifacts.download_artifacts(run_id=run_id, artifact_path="episodes.csv",
                                                            dst_path=str(Path(folder, run_id)), tracking_uri=uri)  # fmt: skip
                 table = pd.read_csv(path)

@@ -112,32 +112,13 @@ def plot_collisions(runs, path: Path) -> None:
     order = [s for s in PAPER_TABLE1 if s in present] + sorted(present - set(PAPER_TABLE1))
     hue_order = sorted({str(m) for m in runs["model"]})
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    sns.barplot(
-        data=runs,
-        x="scenario",
-        y="collision_rate",
-        hue="model",
-        order=order,
-        hue_order=hue_order,
-        errorbar=("ci", 95),
-        seed=0,
-        ax=axes[0],
-    )
-    axes[0].set_ylabel("collision rate (fraction of episodes)")
-    axes[0].set_title("Collisions per scenario (mean over seeds, 95 % CI)")
-    sns.barplot(
-        data=runs,
-        x="scenario",
-        y="time_to_goal",
-        hue="model",
-        order=order,
-        hue_order=hue_order,
-        errorbar=("ci", 95),
-        seed=0,
-        ax=axes[1],
-    )
-    axes[1].set_ylabel("time to goal (s, successful episodes)")
-    axes[1].set_title("Time to goal")
+    panels = (("collision_rate", "collision rate (fraction of episodes)", "Collisions per scenario (mean over seeds, 95 % CI)"),
+              ("time_to_goal", "time to goal (s, successful episodes)", "Time to goal"))  # fmt: skip
+    for ax, (y, ylabel, title) in zip(axes, panels, strict=True):
+        sns.barplot(data=runs, x="scenario", y=y, hue="model", order=order, hue_order=hue_order,
+                    errorbar=("ci", 95), seed=0, ax=ax)  # fmt: skip
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
     for ax in axes:
         ax.set_xlabel("test scenario")
     fig.tight_layout()

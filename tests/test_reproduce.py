@@ -156,6 +156,9 @@ def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_epis
         without = client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate_without_variance'")
         aware = 2 * 2 if models == 2 else 0  # without_variance: the aware model's evaluations only
         assert {r.data.tags["model"] for r in without} <= {"aware"} and len(without) == aware
+        # lambda_v = 0: the variance term separates no primitive; the trained run it repeats uses lambda_v = 200
+        assert all(r.data.metrics["eval/spread_var_term"] == 0.0 for r in without)
+        assert all(client.get_run(r.data.tags["trained_run"]).data.metrics["eval/spread_var_term"] > 0 for r in without)
         assert summary.groupby("model")["without_variance_goal_rate"].count().get("aware", 0) == aware // 2
         assert summary.groupby("model")["without_variance_goal_rate"].count().get("unaware", 0) == 0
         for row in summary.itertuples():
