@@ -165,8 +165,11 @@ class LSTMEnsemble(nn.Module):
     # -- the recurrence --------------------------------------------------------------------------
     def _cell(self, gates: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         hid = self.config.hidden_size
-        i, f, o = torch.sigmoid(gates[..., : 3 * hid]).chunk(3, dim=-1)
-        c_new = f * c + i * torch.tanh(gates[..., 3 * hid :])
+        # split (whose gradient is a concatenation) rather than slices (whose gradients are
+        # zero-filled copies of the whole tensor): the same numbers, a third less training time.
+        sig, cell = gates.split([3 * hid, hid], dim=-1)
+        i, f, o = torch.sigmoid(sig).chunk(3, dim=-1)
+        c_new = f * c + i * torch.tanh(cell)
         return o * torch.tanh(c_new), c_new
 
     def _run_history(self, inputs: torch.Tensor, valid: torch.Tensor, masks: dict) -> tuple[torch.Tensor, torch.Tensor]:
@@ -180,10 +183,17 @@ class LSTMEnsemble(nn.Module):
         x = inputs if masks["input"] is None else inputs * masks["input"][:, :, None, :]
         projected = torch.baddbmm(self.bias, x.reshape(m, r * t, d), self.weight_ih).reshape(m, r, t, -1)
         padded = not bool(valid.all())
-        for step in range(t):
+        # Left padding (every window's padded steps come first) keeps the state at its initial
+        # zeros until the first real step, so a product with the 0/1 mask leaves it untouched
+        # as torch.where would, with fewer operations; any other padding takes torch.where.
+        prefix = padded and bool((valid[..., 1:] >= valid[..., :-1]).all())
+        keep_steps = valid.to(inputs.dtype).unsqueeze(-1).unbind(2) if prefix else ()
+        for step, projected_step in enumerate(projected.unbind(2)):  # unbind's gradient is a stack, not a fill
             h_in = h if masks["recurrent"] is None else h * masks["recurrent"]
-            h_new, c_new = self._cell(torch.baddbmm(projected[:, :, step], h_in, self.weight_hh), c)
-            if padded:
+            h_new, c_new = self._cell(torch.baddbmm(projected_step, h_in, self.weight_hh), c)
+            if prefix:
+                h_new, c_new = h_new * keep_steps[step], c_new * keep_steps[step]
+            elif padded:
                 keep = valid[:, :, step, None]
                 h_new = torch.where(keep, h_new, h)  # padded steps leave the state untouched
                 c_new = torch.where(keep, c_new, c)

@@ -343,7 +343,8 @@ def train_session(
     ensemble.eval()
     generator = torch.Generator().manual_seed(dropout_seed)
     rng = np.random.default_rng(data_seed)
-    optimizer = torch.optim.Adam(ensemble.parameters(), lr=config.learning_rate)
+    # foreach: one update for all weight tensors, the same numbers as the per-tensor loop.
+    optimizer = torch.optim.Adam(ensemble.parameters(), lr=config.learning_rate, foreach=True)
     experience = ExperienceSet(ensemble_config)
     agent = EnsembleAgent(
         ensemble, config.weights(config.schedule(0)), config.episodes_per_cycle,

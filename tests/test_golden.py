@@ -1,0 +1,52 @@
+"""Same seed, same numbers: small sessions against numbers recorded before the speed work.
+
+``tests/data/golden_sessions.json`` was written by :func:`golden_sessions` on the code
+before the training path was restructured for speed (unbind/split instead of slices,
+products with the padding mask instead of torch.where, Adam's foreach update). Those
+changes keep every operation's arithmetic, so the weights and every cycle metric must be
+bit-identical. A change that alters the float order must regenerate the file and say
+in its commit by how much the numbers moved:
+
+    python -c "import json, tests.test_golden as g; print(json.dumps(g.golden_sessions(), indent=1, sort_keys=True))"
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from safenav.ensemble import EnsembleConfig
+from safenav.training import TrainConfig, train_session
+
+GOLDEN = Path(__file__).parent / "data" / "golden_sessions.json"
+CASES = [(sites, schedule) for sites in (("input", "recurrent", "output"), ("output",))
+         for schedule in ((-500.0, 200.0), (0.0, 0.0))]  # fmt: skip
+
+
+def _key(sites: tuple[str, ...], schedule: tuple[float, float]) -> str:
+    return f"{','.join(sites)}|{schedule[0]:g}->{schedule[1]:g}"
+
+
+def _session(sites: tuple[str, ...], schedule: tuple[float, float]) -> dict:
+    torch.set_num_threads(1)
+    config = TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=4, batch_size=32,
+                         lambda_var_start=schedule[0], lambda_var_end=schedule[1])  # fmt: skip
+    result = train_session(3, ensemble_config=EnsembleConfig(dropout_sites=sites), config=config)
+    weights = b"".join(p.detach().numpy().tobytes() for p in result.ensemble.parameters())
+    return {"weights_sha256": hashlib.sha256(weights).hexdigest(), "cycles": result.cycles}
+
+
+def golden_sessions() -> dict:
+    return {_key(*case): _session(*case) for case in CASES}
+
+
+@pytest.mark.parametrize(("sites", "schedule"), CASES, ids=[_key(*c) for c in CASES])
+def test_session_numbers_are_bit_identical_to_the_recorded_ones(sites, schedule):
+    expected = json.loads(GOLDEN.read_text())[_key(sites, schedule)]
+    got = json.loads(json.dumps(_session(sites, schedule)))
+    assert got["cycles"] == expected["cycles"]
+    assert got["weights_sha256"] == expected["weights_sha256"]
