@@ -214,8 +214,11 @@ def orca_velocity_xy(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
 
 @njit(cache=True, inline="always")
 def orca_one_neighbor_scalar(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
-                             npx, npy, nvx, nvy, nradius, inv_horizon, inv_step):  # fmt: skip
+                             npx, npy, nvx, nvy, nradius, inv_horizon, inv_step, share=0.5):  # fmt: skip
     """RVO2's velocity update for one agent and one neighbour, on floats (compiled with numba).
+
+    ``share`` is the agent's part of the avoidance: RVO2 (reciprocal) takes 1/2, 0 ignores
+    the neighbour and 1 avoids it alone.
 
     With a single half-plane RVO2's linear programs reduce to a closed form: the
     preferred velocity clipped to the speed disc if it satisfies the half-plane;
@@ -265,8 +268,8 @@ def orca_one_neighbor_scalar(px, py, vx, vy, radius, pref_x, pref_y, max_speed,
         dx, dy = unit_wy, -unit_wx
         scale = comb_r * inv_step - w_len
         ux, uy = scale * unit_wx, scale * unit_wy
-    lx = vx + 0.5 * ux
-    ly = vy + 0.5 * uy
+    lx = vx + share * ux
+    ly = vy + share * uy
     # Linear program 2 with one line.
     pref_sq = pref_x * pref_x + pref_y * pref_y
     if pref_sq > max_speed * max_speed:

@@ -15,6 +15,9 @@ or static"):
                    5 s, radii inflated by 5 %, max speed = preferred speed, and a
                    preferred velocity pointing at its own goal (the defaults of
                    gym-collision-avoidance's RVO policy).
+``labrvo``         the same ORCA agent moved as the lab's simulator moves it: a
+                   unicycle turning at most pi/6 per step (standing for a step when
+                   it must turn more), that sees the robot standing at first.
 ``noncooperative`` straight at its goal at its preferred speed, ignoring the robot.
 ``static``         does not move.
 =================  ==============================================================
@@ -37,6 +40,7 @@ from safenav.state import BatchState
 
 __all__ = [
     "PEDESTRIAN_POLICIES",
+    "LabRVOPedestrian",
     "NonCooperativePedestrian",
     "PedestrianPolicy",
     "RVOPedestrian",
@@ -79,18 +83,34 @@ def _preferred_rows(data, dt, out_x, out_y):
 
 
 @njit(cache=True)
-def _rvo_rows(data, dt, inv_horizon, inflation, out_x, out_y):
+def _rvo_rows(data, steps, dt, inv_horizon, inflation, share, turn_limit, robot_at_rest, out_x, out_y):
     inv_step = 1.0 / dt
     for i in range(data.shape[1]):
         pref_x, pref_y = _preferred(data, i, dt)
-        speed = data[S.ROBOT_SPEED, i]
-        out_x[i], out_y[i] = orca_one_neighbor_scalar(
+        first = steps[i] == 0
+        speed = 0.0 if robot_at_rest and first else data[S.ROBOT_SPEED, i]
+        vx, vy = orca_one_neighbor_scalar(
             data[S.PED_X, i], data[S.PED_Y, i], data[S.PED_VX, i], data[S.PED_VY, i],
             data[S.PED_RADIUS, i] * inflation, pref_x, pref_y, data[S.PED_SPEED, i],
             data[S.ROBOT_X, i], data[S.ROBOT_Y, i],
             speed * data[S.HEADING_COS, i], speed * data[S.HEADING_SIN, i],
-            data[S.ROBOT_RADIUS, i] * inflation, inv_horizon, inv_step,
+            data[S.ROBOT_RADIUS, i] * inflation, inv_horizon, inv_step, share,
         )  # fmt: skip
+        if turn_limit > 0.0:  # a unicycle: turn towards ORCA's velocity, stop for a step if it is too far round
+            if first:
+                data[S.PED_HEADING, i] = np.arctan2(data[S.PED_GOAL_Y, i] - data[S.PED_Y, i],
+                                                    data[S.PED_GOAL_X, i] - data[S.PED_X, i])  # fmt: skip
+            heading = data[S.PED_HEADING, i]
+            new_speed = np.sqrt(vx * vx + vy * vy)
+            if new_speed > 1e-9:
+                turn = (np.arctan2(vy, vx) - heading + np.pi) % (2.0 * np.pi) - np.pi
+                if abs(turn) > turn_limit:
+                    turn = turn_limit if turn > 0.0 else -turn_limit
+                    new_speed = 0.0
+                heading += turn
+                data[S.PED_HEADING, i] = heading
+            vx, vy = new_speed * np.cos(heading), new_speed * np.sin(heading)
+        out_x[i], out_y[i] = vx, vy
 
 
 def preferred_velocity(state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -121,34 +141,71 @@ class StaticPedestrian(PedestrianPolicy):
 class RVOPedestrian(PedestrianPolicy):
     """ORCA pedestrian that treats the robot as a reciprocating RVO agent.
 
+    The defaults are an ideal ORCA agent: it takes any velocity ORCA gives. The
+    lab's simulator (gym-collision-avoidance, the paper's) moves its RVO agent as a
+    unicycle instead, and counts the robot as standing before its first step;
+    ``turn_limit=pi/6, robot_at_rest_first_step=True`` are those two rules (the
+    ``labrvo`` policy). Measured on the same crossings, they make a straight
+    goal-seeker collide in about 9 % of episodes at dt = 0.2, against 0 % with the
+    ideal agent: the pedestrian passes, stops to turn, and is driven into.
+
     Args:
         time_horizon: ORCA time horizon (s). gym-collision-avoidance uses 5 s; a
             comment there says 1 s was used in the follow-up paper.
         radius_inflation: factor on both agents' radii inside ORCA (a safety margin).
+        responsibility: the pedestrian's share of the avoidance, in [0, 1]: RVO2's
+            reciprocal 1/2; less leaves more of it to the robot (0 ignores the robot).
+        turn_limit: None, or the largest heading change per step (rad, in (0, pi]):
+            the pedestrian starts facing its goal, turns towards ORCA's velocity by
+            at most this much, and stands still for a step in which it had to turn more.
+        robot_at_rest_first_step: ORCA's first step of an episode sees the robot standing.
     """
 
     name = "rvo"
 
-    def __init__(self, time_horizon: float = 5.0, radius_inflation: float = 1.05) -> None:
+    def __init__(self, time_horizon: float = 5.0, radius_inflation: float = 1.05, responsibility: float = 0.5,
+                 turn_limit: float | None = None, robot_at_rest_first_step: bool = False) -> None:  # fmt: skip
         if not (is_finite_number(time_horizon) and time_horizon > 0):
             raise ValueError(f"time_horizon must be a positive number of seconds, got {time_horizon!r}")
         if not (is_finite_number(radius_inflation) and radius_inflation > 0):
             raise ValueError(f"radius_inflation must be > 0 (1.0 = none), got {radius_inflation!r}")
+        if not (is_finite_number(responsibility) and 0.0 <= responsibility <= 1.0):
+            raise ValueError(f"responsibility must lie in [0, 1] (RVO2: 0.5), got {responsibility!r}")
+        if turn_limit is not None and not (is_finite_number(turn_limit) and 0.0 < turn_limit <= np.pi):
+            raise ValueError(f"turn_limit must be None or an angle in (0, pi] rad (the lab's: pi/6), got {turn_limit!r}")
+        if not isinstance(robot_at_rest_first_step, bool):
+            raise ValueError(f"robot_at_rest_first_step must be true or false, got {robot_at_rest_first_step!r}")
         self.time_horizon = float(time_horizon)
         self.radius_inflation = float(radius_inflation)
+        self.responsibility = float(responsibility)
+        self.turn_limit = None if turn_limit is None else float(turn_limit)
+        self.robot_at_rest_first_step = robot_at_rest_first_step
 
     def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
         out_x, out_y = np.empty(state.n_envs), np.empty(state.n_envs)
-        _rvo_rows(state.data, float(dt), 1.0 / self.time_horizon, self.radius_inflation, out_x, out_y)
+        _rvo_rows(state.data, state.steps, float(dt), 1.0 / self.time_horizon, self.radius_inflation,
+                  self.responsibility, self.turn_limit or 0.0, self.robot_at_rest_first_step, out_x, out_y)  # fmt: skip
         return out_x, out_y
 
     def __repr__(self) -> str:
-        return f"RVOPedestrian(time_horizon={self.time_horizon}, radius_inflation={self.radius_inflation})"
+        return (f"{type(self).__name__}(time_horizon={self.time_horizon}, radius_inflation={self.radius_inflation}, "
+                f"responsibility={self.responsibility}, turn_limit={self.turn_limit}, "
+                f"robot_at_rest_first_step={self.robot_at_rest_first_step})")  # fmt: skip
+
+
+class LabRVOPedestrian(RVOPedestrian):
+    """The RVO agent of the lab's simulator: :class:`RVOPedestrian` with its unicycle rules on by default."""
+
+    name = "labrvo"
+
+    def __init__(self, time_horizon: float = 5.0, radius_inflation: float = 1.05, responsibility: float = 0.5,
+                 turn_limit: float | None = float(np.pi / 6), robot_at_rest_first_step: bool = True) -> None:  # fmt: skip
+        super().__init__(time_horizon, radius_inflation, responsibility, turn_limit, robot_at_rest_first_step)
 
 
 #: Policy name -> class. The names are the values of the env's ``pedestrian`` argument.
 PEDESTRIAN_POLICIES: dict[str, type[PedestrianPolicy]] = {
-    cls.name: cls for cls in (RVOPedestrian, NonCooperativePedestrian, StaticPedestrian)
+    cls.name: cls for cls in (RVOPedestrian, LabRVOPedestrian, NonCooperativePedestrian, StaticPedestrian)
 }
 
 

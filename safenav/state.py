@@ -15,11 +15,11 @@ __all__ = ["FIELDS", "NUM_FIELDS", "BatchState"]
 FIELDS = (
     "robot_x", "robot_y", "heading_cos", "heading_sin", "goal_x", "goal_y",
     "ped_x", "ped_y", "ped_vx", "ped_vy", "ped_goal_x", "ped_goal_y",
-    "robot_radius", "robot_speed", "ped_radius", "ped_speed",
+    "robot_radius", "robot_speed", "ped_radius", "ped_speed", "ped_heading",
 )  # fmt: skip
 NUM_FIELDS = len(FIELDS)
 (ROBOT_X, ROBOT_Y, HEADING_COS, HEADING_SIN, GOAL_X, GOAL_Y, PED_X, PED_Y, PED_VX, PED_VY,
- PED_GOAL_X, PED_GOAL_Y, ROBOT_RADIUS, ROBOT_SPEED, PED_RADIUS, PED_SPEED) = range(NUM_FIELDS)  # fmt: skip
+ PED_GOAL_X, PED_GOAL_Y, ROBOT_RADIUS, ROBOT_SPEED, PED_RADIUS, PED_SPEED, PED_HEADING) = range(NUM_FIELDS)  # fmt: skip
 
 
 class BatchState:
@@ -27,7 +27,8 @@ class BatchState:
 
     Attributes:
         data: ``(NUM_FIELDS, n_envs)`` float64, rows in :data:`FIELDS` order; the
-            heading is stored as the unit vector ``(heading_cos, heading_sin)``.
+            heading is stored as the unit vector ``(heading_cos, heading_sin)``; ``ped_heading``
+            (rad) is the pedestrian's own heading, kept only by policies with a turn limit.
         steps: ``(n_envs,)`` int64, steps taken in the current episode.
         max_steps: ``(n_envs,)`` int64, the episode is truncated after this many steps.
     """

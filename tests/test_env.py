@@ -12,7 +12,7 @@ from safenav import PRIMITIVE_ANGLES, PedestrianAvoidanceEnv
 from safenav.primitives import STRAIGHT
 
 
-@pytest.mark.parametrize("pedestrian", ["rvo", "noncooperative", "static"])
+@pytest.mark.parametrize("pedestrian", ["rvo", "labrvo", "noncooperative", "static"])
 def test_check_env(pedestrian):
     check_env(gym.make(safenav.ENV_ID, pedestrian=pedestrian).unwrapped, skip_render_check=False)
 
@@ -162,6 +162,55 @@ def test_rvo_pedestrian_avoids_a_head_on_robot_that_noncooperative_hits():
     assert outcomes == {"rvo": False, "noncooperative": True}
 
 
+def _goal_seeker_outcomes(pedestrian: str, dt: float, episodes: int = 500, **kwargs) -> tuple[float, float]:
+    """Collision and goal rates of a robot that always turns towards its goal, on seeded random crossings."""
+    env = safenav.PedestrianAvoidanceVectorEnv(episodes, pedestrian=pedestrian, dt=dt, pedestrian_kwargs=kwargs)
+    obs, _ = env.reset(seed=0)
+    active = np.ones(episodes, dtype=bool)
+    collision, goal = np.zeros(episodes, dtype=bool), np.zeros(episodes, dtype=bool)
+    step = PRIMITIVE_ANGLES[1] - PRIMITIVE_ANGLES[0]
+    while active.any():
+        bearing = np.arctan2(obs[:, 6], obs[:, 5])
+        actions = np.clip(np.rint(bearing / step) + STRAIGHT, 0, len(PRIMITIVE_ANGLES) - 1).astype(np.int64)
+        obs, _, terminated, truncated, info = env.step(actions)
+        done = active & (terminated | truncated)
+        collision |= done & info["collision"]
+        goal |= done & info["goal_reached"]
+        active &= ~done
+    return float(collision.mean()), float(goal.mean())
+
+
+def test_lab_rvo_rules_make_a_goal_seeker_collide_as_in_the_lab_simulator():
+    # The lab's simulator (gym-collision-avoidance) on the same 500 crossings: a goal-seeker collides
+    # with its RVO agent in 8.8 % at dt = 0.2 (../shared/DESIGN.md); the ideal ORCA agent never lets it.
+    assert _goal_seeker_outcomes("rvo", 0.2) == (0.0, 1.0)
+    collision, goal = _goal_seeker_outcomes("labrvo", 0.2)
+    assert 0.06 <= collision <= 0.14 and goal == 1.0 - collision
+    # Neither rule alone does it, and at the lab's evaluation step of 0.1 s it hardly happens.
+    assert _goal_seeker_outcomes("rvo", 0.2, turn_limit=math.pi / 6)[0] == 0.0
+    assert _goal_seeker_outcomes("rvo", 0.2, robot_at_rest_first_step=True)[0] == 0.0
+    assert _goal_seeker_outcomes("labrvo", 0.1)[0] <= 0.01
+
+
+def test_lab_rvo_pedestrian_stops_for_a_step_when_it_must_turn_more_than_its_limit():
+    # Walking east towards its goal; a robot driving at it head-on makes ORCA ask for a sharp turn.
+    opts = {"robot_position": [1.5, 0.1], "robot_goal": [-6.0, 0.0], "pedestrian_position": [0.0, 0.0],
+            "pedestrian_goal": [6.0, 0.0], "pedestrian_velocity": [1.0, 0.0]}  # fmt: skip
+    env = PedestrianAvoidanceEnv(pedestrian="labrvo", dt=0.2)
+    env.reset(options=opts)
+    speeds, headings = [], []
+    for _ in range(3):
+        _, _, terminated, truncated, info = env.step(STRAIGHT)
+        velocity = info["state"]["pedestrian_velocity"]
+        speeds.append(float(np.hypot(*velocity)))
+        headings.append(float(env.sim.state.ped_heading[0]))
+        if terminated or truncated:
+            break
+    turns = np.abs(np.diff([0.0, *headings]))
+    assert np.all(turns <= math.pi / 6 + 1e-12)
+    assert any(s == 0.0 for s, t in zip(speeds, turns, strict=True) if abs(t - math.pi / 6) < 1e-12)
+
+
 def test_rvo_time_horizon_is_configurable():
     env = PedestrianAvoidanceEnv(pedestrian_kwargs={"time_horizon": 1.0})
     assert env.sim.policy.time_horizon == 1.0
@@ -174,7 +223,7 @@ def test_rvo_time_horizon_is_configurable():
     [
         (
             {"pedestrian": "ga3c"},
-            r"unknown pedestrian policy 'ga3c'; valid choices: \['noncooperative', 'rvo', 'static'\]",
+            r"unknown pedestrian policy 'ga3c'; valid choices: \['labrvo', 'noncooperative', 'rvo', 'static'\]",
         ),
         ({"robot_radius": 0.0}, "robot_radius must be a finite number > 0"),
         ({"pedestrian_radius": -0.5}, "pedestrian_radius must be a finite number > 0"),
@@ -186,6 +235,10 @@ def test_rvo_time_horizon_is_configurable():
         ({"colour": "red"}, r"unknown environment argument\(s\) \['colour'\]"),
         ({"pedestrian_kwargs": {"time_horizon": -1}}, "time_horizon must be a positive"),
         ({"pedestrian_kwargs": {"speed": 2}}, "bad arguments for pedestrian policy 'rvo'"),
+        ({"pedestrian_kwargs": {"turn_limit": 0.0}}, r"turn_limit must be None or an angle in \(0, pi\]"),
+        ({"pedestrian_kwargs": {"turn_limit": 4.0}}, r"turn_limit must be None or an angle in \(0, pi\]"),
+        ({"pedestrian_kwargs": {"responsibility": 1.5}}, r"responsibility must lie in \[0, 1\]"),
+        ({"pedestrian_kwargs": {"robot_at_rest_first_step": 1}}, "robot_at_rest_first_step must be true or false"),
     ],
 )
 def test_bad_constructor_arguments(kwargs, message):
