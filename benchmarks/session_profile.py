@@ -125,8 +125,14 @@ def profile(cycles: int, episodes: int, train_steps: int, seed: int, aware: bool
         "experience_steps": int(result.cycles[-1]["experience_steps"]),
         "final_collision_rate": result.cycles[-1]["collision_rate"],
         "final_goal_rate": result.cycles[-1]["goal_rate"],
-        "sizes": {"cycles": cycles, "episodes_per_cycle": episodes, "train_steps_per_cycle": train_steps,
-                  "seed": seed, "model": "aware" if aware else "unaware", "dropout_sites": list(sites)},  # fmt: skip
+        "sizes": {
+            "cycles": cycles,
+            "episodes_per_cycle": episodes,
+            "train_steps_per_cycle": train_steps,
+            "seed": seed,
+            "model": "aware" if aware else "unaware",
+            "dropout_sites": list(sites),
+        },  # fmt: skip
         "machine": _common.machine(),
         "threads": torch.get_num_threads(),
     }

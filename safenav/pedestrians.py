@@ -172,7 +172,9 @@ class RVOPedestrian(PedestrianPolicy):
         if not (is_finite_number(responsibility) and 0.0 <= responsibility <= 1.0):
             raise ValueError(f"responsibility must lie in [0, 1] (RVO2: 0.5), got {responsibility!r}")
         if turn_limit is not None and not (is_finite_number(turn_limit) and 0.0 < turn_limit <= np.pi):
-            raise ValueError(f"turn_limit must be None or an angle in (0, pi] rad (the lab's: pi/6), got {turn_limit!r}")
+            raise ValueError(
+                f"turn_limit must be None or an angle in (0, pi] rad (the lab's: pi/6), got {turn_limit!r}"
+            )
         if not isinstance(robot_at_rest_first_step, bool):
             raise ValueError(f"robot_at_rest_first_step must be true or false, got {robot_at_rest_first_step!r}")
         self.time_horizon = float(time_horizon)
