@@ -19,3 +19,5 @@ seed: 0            # training-session seed; sweep several with seed=range(20) or
 study: default     # one MLflow experiment per study
 n_jobs: -1         # joblib workers for the sweep (-1: all cores), one torch thread each
 progress: true     # progress bars (false for CI logs)
+detection: false   # also run fixed-state novelty detection (AUROC) once per training session
+cell: default      # name of the settings cell (conf/setting/*.yaml set it), a tag of every run

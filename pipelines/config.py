@@ -47,6 +47,7 @@ GROUPS = (
     "tracking",
     "launcher",
     "paths",
+    "setting",
 )
 #: What a job of the sweep computes: the navigation pipeline (train, then evaluate) or the 1-D novelty study.
 TASKS = ("navigation", "novelty_1d")

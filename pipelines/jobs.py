@@ -2,9 +2,9 @@
 
 A job's output lives under ``<cache>/<kind>/<key>/``, where ``key`` hashes the
 job's resolved configuration, the keys of the jobs it reads, and the code version
-(a hash of the sources that compute a job's output: ``safenav`` and the pipeline
-modules in :data:`JOB_CODE`; editing a sweep driver, an aggregate or a figure
-leaves every key as it was). It is written into a
+of its kind (a hash of ``pipelines/runners.py`` and the library modules the kind runs,
+:data:`pipelines.runners.KIND_CODE`; editing the cache, a sweep driver, an aggregate or
+a figure leaves every key as it was). It is written into a
 temporary folder and renamed into place when complete, so a folder that exists
 is a finished job: re-running finds it, a killed run leaves at most a temporary
 folder behind, and changing an evaluation parameter changes only evaluation keys.
@@ -31,7 +31,6 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
-import io
 import json
 import os
 import shutil
@@ -43,22 +42,24 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pipelines.config import ROOT, JobConfig, Novelty1DConfig
-
-KINDS = ("collect", "resample", "train", "evaluate", "novelty_1d")
-#: The pipeline modules whose code decides a job's output (besides all of ``safenav``): this module
-#: (the runners) and the one that turns a config into the library objects a job runs with.
-JOB_CODE = ("pipelines/jobs.py", "pipelines/config.py")
-TRAJECTORY_PNGS = 2  # episodes drawn per evaluation
 
 
 @cache
-def code_version() -> str:
-    """Hash of the code that computes jobs (``safenav`` and :data:`JOB_CODE`): changing it changes every key."""
+def code_version(kind: str = "train") -> str:
+    """Hash of the code that computes a job of ``kind``: ``pipelines/runners.py`` and its library modules.
+
+    The key hashes the job's configuration as library objects, so the code that builds
+    them from a Hydra config (``pipelines.config``) is not part of it.
+    """
+    from pipelines.runners import KIND_CODE
+
+    if kind not in KIND_CODE:
+        raise ValueError(f"unknown job kind {kind!r}; valid: {sorted(KIND_CODE)}")
     digest = hashlib.sha256()
-    paths = sorted((ROOT / "safenav").rglob("*.py")) + [ROOT / name for name in JOB_CODE]
+    paths = [ROOT / "pipelines" / "runners.py"] + [
+        ROOT / "safenav" / f"{name}.py" for name in sorted(set(KIND_CODE[kind]))
+    ]
     for path in paths:
         digest.update(str(path.relative_to(ROOT)).encode())
         digest.update(path.read_bytes())
@@ -90,9 +91,13 @@ class JobSpec:
     keyed: dict[str, Any] = field(default_factory=dict)
     #: the whole composed config of the job, logged with it (not part of the key)
     resolved: dict[str, Any] = field(default_factory=dict, compare=False)
-    #: the code version, fixed when the job is planned, so that a worker computes the same key
-    #: even if the sources change while a sweep runs
-    code: str = field(default_factory=lambda: code_version())
+    #: the code version of its kind, fixed when the job is planned, so that a worker computes the
+    #: same key even if the sources change while a sweep runs
+    code: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.code:
+            object.__setattr__(self, "code", code_version(self.kind))
 
     @property
     def key(self) -> str:
@@ -109,6 +114,7 @@ class JobSpec:
         j = self.job
         if self.kind == "novelty_1d":
             return f"novelty_1d seed={j.seed}"
+        cell = self.resolved.get("cell", "default")
         parts = [self.kind, j.model, f"seed={j.seed}"]
         if j.layout != "random":
             parts.append(f"layout={j.layout}")
@@ -118,6 +124,8 @@ class JobSpec:
             parts.append(f"lambda_v={j.train.lambda_var_end:g}")
         if self.kind == "evaluate":
             parts.append(f"scenario={j.scenario}")
+        if cell != "default":
+            parts.append(f"cell={cell}")
         return " ".join(parts)
 
 
@@ -134,6 +142,16 @@ def evaluate_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dic
              "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes,
              "layout": job.episode_options}  # fmt: skip
     return JobSpec("evaluate", job, cache_dir, (train.key,), False, keyed, resolved or {})
+
+
+def detect_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
+    """Fixed-state novelty detection on the clean evaluation episodes of ``train``'s ensemble."""
+    from safenav.novelty import NOVEL_CONDITIONS
+
+    keyed = {"seed": job.seed, "env": job.env, "eval_lambda_var": job.eval_lambda_var,
+             "eval_episodes": job.eval_episodes, "layout": job.episode_options,
+             "corruptions": {k: v for k, v in NOVEL_CONDITIONS.items() if k != "train"}}  # fmt: skip
+    return JobSpec("detect", job, cache_dir, (train.key,), False, keyed, _train_view(resolved))
 
 
 def novelty_1d_spec(job: JobConfig, study: Novelty1DConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
@@ -263,7 +281,9 @@ def execute(spec: JobSpec) -> dict[str, Any]:
             shutil.rmtree(stale, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{spec.key}-", dir=spec.path.parent))
         try:
-            result = _RUNNERS[spec.kind](spec, tmp)
+            from pipelines.runners import RUNNERS
+
+            result = RUNNERS[spec.kind](spec, tmp)
             result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
                       "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
                       "code_version": spec.code, **result}  # fmt: skip
@@ -300,170 +320,3 @@ def execute_reporting(spec: JobSpec) -> dict[str, Any]:
                 "error": f"{type(err).__name__}: {err}", "upstream": list(spec.upstream),
                 "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
                 "code_version": spec.code}  # fmt: skip
-
-
-# -- the runners: (spec, output folder) -> result dict -------------------------------------------
-
-
-def _run_train(spec: JobSpec, out: Path) -> dict[str, Any]:
-    import pandas as pd
-
-    from safenav.ensemble import save_ensemble
-    from safenav.training import train_session
-
-    job = spec.job
-    bar = None
-    if spec.progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=job.train.num_cycles, desc=spec.label, unit="cycle", leave=False)
-
-    def on_cycle(cycle: int, metrics: dict[str, float]) -> None:
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(collisions=f"{metrics['collision_rate']:.2f}", goals=f"{metrics['goal_rate']:.2f}")
-
-    session = train_session(job.seed, job.env, job.ensemble, job.train, on_cycle=on_cycle,
-                            episode_options=job.reset_options())  # fmt: skip
-    if bar is not None:
-        bar.close()
-    save_ensemble(session.ensemble, out / "ensemble.pt")
-    cycles = pd.DataFrame(session.cycles)
-    cycles.index.name = "cycle"
-    cycles.to_csv(out / "cycles.csv")
-    series = {
-        "train/loss": cycles["loss"].tolist(),
-        "train/collision_rate": cycles["collision_rate"].tolist(),
-        "train/goal_rate": cycles["goal_rate"].tolist(),
-        "train/timeout_rate": cycles["timeout_rate"].tolist(),
-        "train/uncertainty_sum_var": cycles["uncertainty_sum_var"].tolist(),
-        "train/lambda_var": cycles["lambda_var"].tolist(),
-    }
-    last = session.cycles[-1]
-    return {"metrics": {"train/final_collision_rate": last["collision_rate"], "train/final_goal_rate": last["goal_rate"]},
-            "series": series}  # fmt: skip
-
-
-def _eval_seed(job: JobConfig) -> int:
-    # The same episodes for every scenario of a seed, so scenarios are compared on paired episodes.
-    return 1_000_000 + job.seed
-
-
-def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
-    import pandas as pd
-    import torch
-
-    from safenav.agent import EnsembleAgent
-    from safenav.ensemble import load_ensemble
-    from safenav.mpc import CostWeights
-    from safenav.training import rollout
-
-    job = spec.job
-    ensemble = load_ensemble(verified_bytes(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
-    weights = CostWeights(job.eval_lambda_var, job.train.lambda_coll, job.train.lambda_goal)
-    seed = _eval_seed(job)
-    agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
-                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
-                    options=job.reset_options())  # fmt: skip
-    pd.DataFrame(batch.episode_table()).to_csv(out / "episodes.csv", index=False)
-    _draw_trajectories(ensemble, weights, job, seed, out)
-    metrics = {f"eval/{k}": v for k, v in batch.metrics().items()}
-    return {"metrics": metrics}
-
-
-def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) -> None:
-    import torch
-
-    from safenav.agent import EnsembleAgent
-    from safenav.envs import PedestrianAvoidanceEnv
-    from safenav.novelty import CorruptObservation
-    from safenav.render import record_episode, save_episode_png
-
-    agent = EnsembleAgent(ensemble, weights, 1, robot_speed=job.env.robot_speed, dt=job.env.dt,
-                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
-
-    def policy(obs: np.ndarray, info: dict) -> int:
-        if info.get("state", {}).get("time", 0) == 0:
-            agent.reset()
-        action, _ = agent.act(obs[None])
-        agent.record(obs[None], action)
-        return int(action[0])
-
-    env = PedestrianAvoidanceEnv(**job.env.to_kwargs())
-    if job.corruption is not None and not job.corruption.is_identity:
-        env = CorruptObservation(env, job.corruption)
-    (out / "trajectories").mkdir()
-    for k in range(TRAJECTORY_PNGS):
-        record = record_episode(env, policy, seed=seed + k, options=job.reset_options())
-        title = f"{job.model}, seed {job.seed}, {job.scenario}: episode {k}"
-        save_episode_png(record, out / "trajectories" / f"episode_{k}.png", dpi=80, title=title)
-
-
-def _run_collect(spec: JobSpec, out: Path) -> dict[str, Any]:
-    import torch
-
-    from safenav.agent import EnsembleAgent
-    from safenav.ensemble import LSTMEnsemble
-    from safenav.training import rollout
-
-    job = spec.job
-    ensemble = LSTMEnsemble(job.ensemble, generator=torch.Generator().manual_seed(job.seed))
-    agent = EnsembleAgent(ensemble, job.train.weights(job.train.schedule(0)), job.train.episodes_per_cycle,
-                          generator=torch.Generator().manual_seed(job.seed))  # fmt: skip
-    batch = rollout(agent, job.env, job.train.episodes_per_cycle, seed=job.seed)
-    np.savez_compressed(out / "episodes.npz", **{k: v for k, v in vars(batch).items() if isinstance(v, np.ndarray)})
-    return {"metrics": {f"collect/{k}": v for k, v in batch.metrics().items()}}
-
-
-def _run_resample(spec: JobSpec, out: Path) -> dict[str, Any]:
-    from safenav.ensemble import bootstrap_indices
-
-    job = spec.job
-    data = np.load(io.BytesIO(verified_bytes(spec.cache_dir, "collect", spec.upstream[0], "episodes.npz")))
-    steps = len(data["actions"])
-    indices = bootstrap_indices(steps, job.ensemble.num_members, np.random.default_rng(job.seed))
-    np.save(out / "bootstrap_indices.npy", indices)
-    distinct = float(np.mean([len(np.unique(row)) / steps for row in indices]))
-    return {"metrics": {"resample/steps": float(steps), "resample/distinct_fraction": distinct}}
-
-
-#: Test sets of the 1-D study: pairs per side, and the obstacle bearings of its figure's curves (degrees).
-NOVELTY_TEST_PAIRS = 4000
-NOVELTY_CURVE_BEARINGS = {"train": 30.0, "novel": -30.0}
-
-
-def _run_novelty_1d(spec: JobSpec, out: Path) -> dict[str, Any]:
-    """Train the 1-D MLP ensemble on right-side obstacles; score both sides; save the figure's curves."""
-    import torch
-
-    from safenav.regional_1d import Geometry, collision_label, make_dataset, train_mlp_ensemble
-
-    study = Novelty1DConfig(**spec.keyed)
-    geometry = Geometry()
-    x, y = make_dataset(study.samples, np.random.default_rng(study.seed), "right", geometry)
-    model = train_mlp_ensemble(x, y, seed=study.seed, steps=study.steps)
-    metrics: dict[str, float] = {}
-    for name, side in (("train", "right"), ("novel", "left")):
-        xs, ys = make_dataset(NOVELTY_TEST_PAIRS, np.random.default_rng(10_000 + study.seed), side, geometry)
-        mean, var = model.mean_and_variance(xs, study.dropout_samples, torch.Generator().manual_seed(study.seed))
-        hit = ys > 0.5
-        metrics[f"novelty_1d/{name}_accuracy"] = float(((mean > 0.5) == hit).mean())
-        metrics[f"novelty_1d/{name}_mean_variance"] = float(var.mean())
-        metrics[f"novelty_1d/{name}_mean_variance_colliding"] = float(var[hit].mean()) if hit.any() else float("nan")
-        metrics[f"novelty_1d/{name}_mean_variance_free"] = float(var[~hit].mean()) if (~hit).any() else float("nan")
-    heading = np.linspace(-geometry.max_angle, geometry.max_angle, 361).astype(np.float32)
-    curves: dict[str, np.ndarray] = {"heading_rad": heading}
-    for name, bearing_deg in NOVELTY_CURVE_BEARINGS.items():
-        bearing = np.full_like(heading, np.radians(bearing_deg))
-        mean, var = model.mean_and_variance(np.stack([heading, bearing], 1), study.dropout_samples,
-                                            torch.Generator().manual_seed(1 + study.seed))  # fmt: skip
-        curves[f"{name}_bearing_deg"] = np.array(bearing_deg)
-        curves[f"{name}_mean"], curves[f"{name}_var"] = mean, var
-        curves[f"{name}_label"] = collision_label(heading, bearing, geometry).astype(np.float32)
-    np.savez(out / "curves.npz", **curves)
-    return {"metrics": metrics}
-
-
-_RUNNERS = {"train": _run_train, "evaluate": _run_evaluate, "collect": _run_collect, "resample": _run_resample,
-            "novelty_1d": _run_novelty_1d}  # fmt: skip

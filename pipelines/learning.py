@@ -37,7 +37,8 @@ from pathlib import Path
 from typing import Any
 
 from pipelines import sweep
-from pipelines.jobs import JobSpec, _eval_seed, _jsonable
+from pipelines.jobs import JobSpec, _jsonable
+from pipelines.runners import _eval_seed
 
 __all__ = ["COUNTERPARTS", "SCENARIOS", "counterpart_key", "evaluate_counterpart", "load_episodes", "run",
            "summarise", "verdicts", "write"]  # fmt: skip

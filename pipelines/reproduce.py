@@ -49,7 +49,7 @@ BUDGETS = ("paper", "quick", "smoke")
 STUDIES_DIR = ROOT / "conf" / "studies"
 #: The studies `make reproduce` runs, in order, and what each feeds.
 STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label")
-ROLES = ("paper", "investigation")
+ROLES = ("paper", "investigation", "diagnosis")
 
 
 @dataclass(frozen=True)
@@ -62,11 +62,15 @@ class Study:
     sweep: tuple[str, ...]
     seeds: dict[str, int]
     budget: dict[str, tuple[str, ...]]
+    #: the first seed: 0 for the reported studies, 100 for the diagnosis's tuning seeds
+    seed_start: int = 0
+    #: a diagnosis study's table: its title and the column its cells are told apart by (cell or budget)
+    diagnosis: dict[str, str] | None = None
 
     def overrides(self, budget: str, seeds: int, n_jobs: int, extra: list[str]) -> list[str]:
         """The sweep's overrides for ``budget`` (its size, the sweep, the seeds, the experiment, then ``extra``)."""
-        return [*self.budget[budget], *self.sweep, f"seed=range({seeds})", f"study={self.experiment}",
-                f"n_jobs={n_jobs}", *extra]  # fmt: skip
+        return [*self.budget[budget], *self.sweep, f"seed=range({self.seed_start},{self.seed_start + seeds})",
+                f"study={self.experiment}", f"n_jobs={n_jobs}", *extra]  # fmt: skip
 
 
 def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
@@ -77,9 +81,22 @@ def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
         raise ConfigError(f"no study {name!r} in {folder}; valid: {', '.join(valid)}")
     data = yaml.safe_load(path.read_text())
     fields = {"experiment", "role", "sweep", "seeds", "budget"}
-    if not isinstance(data, dict) or set(data) != fields:
+    if not isinstance(data, dict) or not fields <= set(data) <= fields | {"seed_start", "diagnosis"}:
         got = sorted(data) if isinstance(data, dict) else type(data).__name__
-        raise ConfigError(f"{path}: a study has exactly the keys {sorted(fields)}, got {got}")
+        raise ConfigError(f"{path}: a study has the keys {sorted(fields)} and optionally seed_start and diagnosis, "
+                          f"got {got}")  # fmt: skip
+    diagnosis = data.get("diagnosis")
+    if (data["role"] == "diagnosis") != (diagnosis is not None) or (
+        diagnosis is not None
+        and not (
+            isinstance(diagnosis, dict) and set(diagnosis) == {"title", "by"} and diagnosis["by"] in ("cell", "budget")
+        )
+    ):
+        raise ConfigError(f"{path}: a study of role diagnosis (and only one) has diagnosis: {{title: ..., by: cell or "
+                          f"budget}}, got {diagnosis!r}")  # fmt: skip
+    seed_start = data.get("seed_start", 0)
+    if isinstance(seed_start, bool) or not isinstance(seed_start, int) or seed_start < 0:
+        raise ConfigError(f"{path}: seed_start must be an integer >= 0, got {seed_start!r}")
     if data["role"] not in ROLES:
         raise ConfigError(f"{path}: role {data['role']!r} is not one of {', '.join(ROLES)}")
     for key in ("seeds", "budget"):
@@ -92,7 +109,7 @@ def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
     if not all(isinstance(v, list) and all(isinstance(o, str) for o in v) for v in lists):
         raise ConfigError(f"{path}: sweep and every budget entry must be lists of override strings")
     return Study(name, str(data["experiment"]), data["role"], tuple(data["sweep"]), dict(data["seeds"]),
-                 {k: tuple(v) for k, v in data["budget"].items()})  # fmt: skip
+                 {k: tuple(v) for k, v in data["budget"].items()}, seed_start, diagnosis)  # fmt: skip
 
 
 def source_commit() -> str:
@@ -188,8 +205,9 @@ Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 
 - budget: `{args.budget}`; studies (each a file of `conf/studies/`, run by the sweep):
 {chr(10).join("  " + line for line in lines)}
-- code: commit `{commit}`; job code hash `{code_version()}` (of `safenav/`, `pipelines/jobs.py` and
-  `pipelines/config.py`, part of every cache key: a commit with the same hash computes the same numbers)
+- code: commit `{commit}`; job code hashes {", ".join(f"{k} `{code_version(k)}`" for k in ("train", "evaluate", "detect"))}
+  (of `pipelines/runners.py` and the library modules each kind runs, part of every cache key: a commit
+  with the same hashes computes the same numbers)
 - MLflow store: `{s["tracking_uri"]}`; every row of `runs.csv`, `local_minima.csv` and `novelty_1d.csv` names its run
 - wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()});
   jobs found in the cache cost no time here

@@ -21,7 +21,7 @@ import json
 import re
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ from pipelines.config import (
     task_of,
     tracking_dir,
 )
-from pipelines.jobs import JobSpec, evaluate_spec, execute_reporting, novelty_1d_spec, train_spec
+from pipelines.jobs import JobSpec, detect_spec, evaluate_spec, execute_reporting, novelty_1d_spec, train_spec
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -65,10 +65,14 @@ class Plan:
     trains: list[JobSpec]
     evaluations: list[JobSpec]
     settings: dict[str, Any]  # study, n_jobs, progress, tracking, cache
+    #: fixed-state novelty detections (``detection=true``), one per training, run beside the evaluations
+    detections: list[JobSpec] = field(default_factory=list)
+    #: one row per combination of the sweep: its cell, model, seed, scenario and the keys of its jobs
+    rows: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def jobs(self) -> list[JobSpec]:
-        return self.trains + self.evaluations
+        return self.trains + self.evaluations + self.detections
 
     @property
     def sweep_hash(self) -> str:
@@ -115,6 +119,8 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     check_output_locations(compose_config(combos[0]))
     trains: dict[str, JobSpec] = {}
     evaluations: dict[str, JobSpec] = {}
+    detections: dict[str, JobSpec] = {}
+    rows: list[dict[str, Any]] = []
     settings: dict[str, Any] = {}
     for combo in combos:
         cfg = compose_config(combo)
@@ -152,11 +158,22 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
         trains.setdefault(train.key, train)
         evaluation = evaluate_spec(job, settings["cache"], train, resolved=resolved)
         evaluations.setdefault(evaluation.key, evaluation)
+        size = f"{job.train.num_cycles}x{job.train.episodes_per_cycle}x{job.train.train_steps_per_cycle}"
+        row = {"cell": str(cfg.get("cell", "default")), "budget": size, "model": job.model, "seed": job.seed,
+               "scenario": job.scenario, "train": train.key, "evaluate": evaluation.key, "detect": None}  # fmt: skip
+        detection = cfg.get("detection", False)
+        if not isinstance(detection, bool):
+            raise ConfigError(f"detection must be true or false, got {detection!r}")
+        if detection:
+            detect = detect_spec(job, settings["cache"], train, resolved=resolved)
+            detections.setdefault(detect.key, detect)
+            row["detect"] = detect.key
+        rows.append(row)
     wait = settings["lock_timeout_s"]
     if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
         raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
     check_launcher(settings["launcher"], settings["tracking_uri"])
-    checked = Plan(list(trains.values()), list(evaluations.values()), settings)
+    checked = Plan(list(trains.values()), list(evaluations.values()), settings, list(detections.values()), rows)
     if prepare:
         prepare_outputs(checked)
     return checked
@@ -243,6 +260,7 @@ def _tags(spec: JobSpec) -> dict[str, str]:
             "lambda_var_end": f"{train.lambda_var_end:g}"}  # fmt: skip
     if spec.kind == "evaluate":
         tags["scenario"] = str(spec.job.scenario)
+    tags["cell"] = str(spec.resolved.get("cell", "default"))
     return tags
 
 
@@ -267,7 +285,8 @@ def run(plan_: Plan, command: str = "") -> dict[str, Any]:
     failed_keys: set[str] = set()
     skipped: list[JobSpec] = []
     with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
-        for group in (plan_.trains, plan_.evaluations):  # trainings before the evaluations that read them
+        # Trainings before the evaluations and detections that read them.
+        for group in (plan_.trains, plan_.evaluations + plan_.detections):
             _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, bar)
     bar.close()
     ordered = [results[spec.key] for spec in plan_.jobs if spec.key in results]

@@ -1,13 +1,16 @@
 """The studies of conf/studies/, the layouts of the local-minima study, and what the cache keys hash."""
 
 import ast
+import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from conftest import store_args
 
-from pipelines import jobs, reproduce, sweep
+from pipelines import jobs, reproduce, runners, sweep
 from pipelines.config import ConfigError, build_job, compose_config
 from safenav.envs import PedestrianAvoidanceVectorEnv
 
@@ -98,15 +101,54 @@ def _pipeline_imports(path) -> set[str]:
 
 
 def test_the_code_hash_covers_every_pipeline_module_a_job_runs():
-    hashed = {name.removesuffix(".py").replace("/", ".") for name in jobs.JOB_CODE}
-    for name in jobs.JOB_CODE:
-        assert _pipeline_imports(jobs.ROOT / name) <= hashed, name
+    assert _pipeline_imports(jobs.ROOT / "pipelines" / "runners.py") <= {"pipelines.config", "pipelines.jobs"}
+
+
+def test_each_kind_hashes_every_library_module_its_runner_imports(tmp_path):
+    # Run every kind's runner in one fresh interpreter at the smoke budget, noting the safenav
+    # modules each one loads beyond those loaded before it; every kind's list contains the
+    # training's, so each kind's new modules must be in its own list.
+    script = f"""
+import json, sys
+from pathlib import Path
+from pipelines import jobs, sweep
+cache = Path("{tmp_path}/cache")
+overrides = ["budget=smoke", "seed=0", "+scenario=noise", "detection=true", f"paths.cache={{cache}}",
+             "tracking.uri=sqlite:///{tmp_path}/mlflow.db"]
+specs = {{s.kind: s for s in sweep.plan(overrides, prepare=False).jobs}}
+specs.update({{s.kind: s for s in sweep.plan([*overrides, "task=novelty_1d"], prepare=False).jobs}})
+collect = jobs.collect_spec(specs["train"].job, cache)
+specs.update(collect=collect, resample=jobs.resample_spec(specs["train"].job, cache, collect))
+loaded = {{}}
+for kind in ("train", "collect", "resample", "evaluate", "detect", "novelty_1d"):
+    before = {{m for m in sys.modules if m.startswith("safenav")}}
+    jobs.execute(specs[kind])
+    after = {{m for m in sys.modules if m.startswith("safenav")}}
+    loaded[kind] = {{"new": sorted(after - before), "all": sorted(after)}}
+print(json.dumps(loaded))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=jobs.ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    loaded = json.loads(done.stdout.splitlines()[-1])
+    assert set(loaded) == set(runners.KIND_CODE)
+
+    def names(modules):
+        return {"__init__" if m == "safenav" else m.removeprefix("safenav.") for m in modules}
+
+    # Everything loaded up to the end of the training (planning included) is the training's code.
+    assert names(loaded["train"]["all"]) <= set(runners.KIND_CODE["train"])
+    for kind, found in loaded.items():
+        assert names(found["new"]) <= set(runners.KIND_CODE[kind]), (kind, found["new"])
+    # The check sees the imports it is meant to see.
+    assert {"training", "ensemble", "sim"} <= names(loaded["train"]["all"])
+    assert "render" in names(loaded["evaluate"]["new"]) and "detection" in names(loaded["detect"]["new"])
+    assert "regional_1d" in names(loaded["novelty_1d"]["new"])
 
 
 @pytest.fixture
 def fresh_code_version():
     jobs.code_version.cache_clear()  # it is computed once per process
-    yield lambda: (jobs.code_version.cache_clear(), jobs.code_version())[1]
+    yield lambda: (jobs.code_version.cache_clear(), jobs.code_version("train"))[1]
     jobs.code_version.cache_clear()
 
 
@@ -118,11 +160,12 @@ def test_editing_a_driver_keeps_the_keys_and_editing_job_code_changes_them(tmp_p
     monkeypatch.setattr(jobs, "ROOT", tmp_path)
     before = fresh_code_version()
     assert before == real  # the copy hashes like the checkout
-    for name in ("pipelines/reproduce.py", "pipelines/sweep.py", "pipelines/paper_results.py"):
+    for name in ("pipelines/reproduce.py", "pipelines/sweep.py", "pipelines/paper_results.py", "pipelines/jobs.py",
+                 "pipelines/config.py", "safenav/render.py", "safenav/detection.py"):  # fmt: skip
         with (tmp_path / name).open("a") as f:
-            f.write("\n# a driver edit\n")
+            f.write("\n# an edit that cannot change a training\n")
         assert fresh_code_version() == before, name
-    for name in ("pipelines/jobs.py", "pipelines/config.py", "safenav/mpc.py"):
+    for name in ("pipelines/runners.py", "safenav/mpc.py", "safenav/training.py"):
         with (tmp_path / name).open("a") as f:
             f.write("\n# a job-code edit\n")
         assert fresh_code_version() != before, name
@@ -140,11 +183,11 @@ GOOD = {"experiment": "x", "role": "paper", "sweep": ["model=aware"], "seeds": {
 
 
 @pytest.mark.parametrize("change, pattern", [
-    ({"role": "demo"}, r"role 'demo' is not one of paper, investigation"),
+    ({"role": "demo"}, r"role 'demo' is not one of paper, investigation, diagnosis"),
     ({"seeds": {"smoke": 1, "quick": 2, "paper": 2}}, r"seeds\.smoke must be an integer >= 2 .*got 1"),
     ({"budget": {"smoke": []}}, r"budget must give a value for each budget \['paper', 'quick', 'smoke'\]"),
     ({"sweep": "model=aware"}, r"sweep and every budget entry must be lists of override strings"),
-    ({"extra": 1}, r"a study has exactly the keys \['budget', 'experiment', 'role', 'seeds', 'sweep'\]"),
+    ({"extra": 1}, r"a study has the keys \['budget', 'experiment', 'role', 'seeds', 'sweep'\] and optionally"),
 ])  # fmt: skip
 def test_a_bad_study_file_is_refused_with_the_field(change, pattern, tmp_path):
     import yaml

@@ -1,0 +1,5 @@
+# Experience budget (H4): 12 cycles x 256 episodes, about 160k steps of experience.
+num_cycles: 12
+episodes_per_cycle: 256
+train_steps_per_cycle: 100
+eval_episodes: 50

@@ -1,0 +1,6 @@
+# Experience budget (H4): 40 cycles x 256 episodes (the sizes of budget=paper before the diagnosis),
+# about 640k steps of experience, with the diagnosis's 100 training steps per cycle.
+num_cycles: 40
+episodes_per_cycle: 256
+train_steps_per_cycle: 100
+eval_episodes: 50

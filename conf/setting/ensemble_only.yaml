@@ -1,0 +1,8 @@
+# @package _global_
+# Estimator (H1): the bootstrapped ensemble without dropout (keep probability 1): 5 samples per primitive.
+defaults:
+  - base
+cell: ensemble_only
+model:
+  ensemble:
+    keep_prob: 1.0

@@ -1,0 +1,7 @@
+# @package _global_
+# lambda_v schedule (H3): rising from -500 instead of the paper's -50000.
+defaults:
+  - base
+cell: lambda_500
+mpc:
+  lambda_var_start: -500.0

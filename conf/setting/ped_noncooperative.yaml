@@ -1,0 +1,6 @@
+# @package _global_
+# Pedestrian (H2, a departure: the paper trains on RVO): one that never yields.
+defaults:
+  - base
+  - override /pedestrian: noncooperative
+cell: ped_noncooperative

@@ -1,0 +1,6 @@
+# @package _global_
+# Pedestrian (H2): this project's ideal ORCA agent at the base's dt = 0.2 s.
+defaults:
+  - base
+  - override /pedestrian: rvo
+cell: ped_rvo_dt02

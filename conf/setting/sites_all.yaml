@@ -1,0 +1,8 @@
+# @package _global_
+# Dropout sites (H1): masks on the input, the recurrent state and the output (the project's library default).
+defaults:
+  - base
+cell: sites_all
+model:
+  ensemble:
+    dropout_sites: [input, recurrent, output]

@@ -1,0 +1,8 @@
+# @package _global_
+# Dropout sites (H1): masks on the recurrent state and the output.
+defaults:
+  - base
+cell: sites_recurrent_output
+model:
+  ensemble:
+    dropout_sites: [recurrent, output]
