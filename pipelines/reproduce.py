@@ -48,7 +48,9 @@ from pipelines.jobs import code_version, verified_bytes
 BUDGETS = ("paper", "quick", "smoke")
 STUDIES_DIR = ROOT / "conf" / "studies"
 #: The studies `make reproduce` runs, in order, and what each feeds.
-STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label")
+STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label",
+               "diagnosis_estimator", "diagnosis_pedestrian", "diagnosis_lambda", "diagnosis_history",
+               "diagnosis_budget")  # fmt: skip
 ROLES = ("paper", "investigation", "diagnosis")
 
 
@@ -242,6 +244,8 @@ def study_outputs(out: Path) -> dict[str, list[Path]]:
         "gentle": sorted((out / "gentle").glob("*")),
         "noncooperative": sorted((out / "noncooperative").glob("*")),
         "episode_label": sorted((out / "episode_label").glob("*")),
+        **{name: sorted((out / "diagnosis").glob(f"{name.removeprefix('diagnosis_')}.*")) + [out / "diagnosis" / "auroc.png"]
+           for name in STUDY_NAMES if name.startswith("diagnosis_")},
     }  # fmt: skip
     return {name: [p for p in files + common if p.is_file()] for name, files in own.items()}
 
@@ -293,6 +297,30 @@ def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
         folder / "runs.csv", index=False
     )
     written.append("episode_label/runs.csv")
+    written += diagnosis_all(plans, out)
+    return written
+
+
+def diagnosis_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
+    """``out/diagnosis/``: one table per diagnosis study and the AUROC figure of them all."""
+    from pipelines import diagnosis
+
+    folder = out / "diagnosis"
+    folder.mkdir(parents=True, exist_ok=True)
+    frames, written = {}, []
+    for name, plan in plans.items():
+        study = load_study(name)
+        if study.diagnosis is None:
+            continue
+        by = study.diagnosis["by"]
+        rows = diagnosis.load(plan, plan.settings["tracking_uri"], plan.settings["experiment"])
+        hypothesis = name.removeprefix("diagnosis_")
+        diagnosis.write(diagnosis.summarize(rows, by), by, study.diagnosis["title"], folder / hypothesis)
+        frames[study.diagnosis["title"].split(":")[0]] = (rows, by)
+        written.append(f"diagnosis/{hypothesis}.md")
+    if frames:
+        diagnosis.plot_auroc(frames, folder / "auroc.png")
+        written.append("diagnosis/auroc.png")
     return written
 
 

@@ -128,3 +128,75 @@ def primitive_probabilities(w_ih, w_hh, bias, head_w, head_b, hist, valid, obs, 
                         pc, qc = _tanh_fraction(cn)
                         acc += (qo + po) * pc / (np.float32(2) * qo * qc) * m_out[m, row, j] * head_w[m, j]
                     out[m, s, b, u] = _sig(acc)
+
+
+@njit(fastmath=True, error_model="numpy", cache=True)
+def primitive_probabilities_shared(w_ih, w_hh, bias, head_w, head_b, hist, valid, obs, m_out, out):
+    """:func:`primitive_probabilities` when only the output carries dropout masks.
+
+    Then every dropout sample of a member runs the same LSTM: its state after the
+    history and its last-step state per primitive are computed once per episode, and
+    the samples differ only in the masked head, a sum over the hidden units.
+    """
+    n_members, n_in, n_gates = w_ih.shape
+    hid = n_gates // 4
+    n_episodes, n_steps, _ = hist.shape
+    n_obs = obs.shape[1]
+    n_prim = n_in - n_obs
+    n_samples = m_out.shape[1] // n_episodes
+    gates = np.empty(n_gates, np.float32)
+    base = np.empty(n_gates, np.float32)
+    h = np.empty(hid, np.float32)
+    c = np.empty(hid, np.float32)
+    weighted = np.empty((n_prim, hid), np.float32)  # last-step state times the head's weight
+    half = np.float32(0.5)
+    for m in range(n_members):
+        for b in range(n_episodes):
+            h[:] = 0
+            c[:] = 0
+            for t in range(n_steps):
+                if not valid[b, t]:  # padding leaves the state untouched
+                    continue
+                for k in range(n_gates):
+                    gates[k] = bias[m, k]
+                for d in range(n_in):
+                    xd = hist[b, t, d]
+                    if xd == 0:  # most of the input is the one-hot action's zeros
+                        continue
+                    for k in range(n_gates):
+                        gates[k] += xd * w_ih[m, d, k]
+                for j in range(hid):
+                    hj = h[j]
+                    for k in range(n_gates):
+                        gates[k] += hj * w_hh[m, j, k]
+                for j in range(hid):
+                    cj = _sig(gates[hid + j]) * c[j] + _sig(gates[j]) * _tanh(gates[3 * hid + j])
+                    c[j] = cj
+                    h[j] = _sig(gates[2 * hid + j]) * _tanh(cj)
+            for k in range(n_gates):
+                base[k] = bias[m, k]
+            for d in range(n_obs):
+                xd = obs[b, d]
+                for k in range(n_gates):
+                    base[k] += xd * w_ih[m, d, k]
+            for j in range(hid):
+                hj = h[j]
+                for k in range(n_gates):
+                    base[k] += hj * w_hh[m, j, k]
+            for u in range(n_prim):
+                for j in range(hid):
+                    # The gates as fractions p / q of tanh, as in primitive_probabilities.
+                    pi, qi = _tanh_fraction(half * (base[j] + w_ih[m, n_obs + u, j]))
+                    pf, qf = _tanh_fraction(half * (base[hid + j] + w_ih[m, n_obs + u, hid + j]))
+                    po, qo = _tanh_fraction(half * (base[2 * hid + j] + w_ih[m, n_obs + u, 2 * hid + j]))
+                    pg, qg = _tanh_fraction(base[3 * hid + j] + w_ih[m, n_obs + u, 3 * hid + j])
+                    cn = ((qf + pf) * c[j] * qi * qg + (qi + pi) * pg * qf) / (np.float32(2) * qf * qi * qg)
+                    pc, qc = _tanh_fraction(cn)
+                    weighted[u, j] = (qo + po) * pc / (np.float32(2) * qo * qc) * head_w[m, j]
+            for s in range(n_samples):
+                row = s * n_episodes + b
+                for u in range(n_prim):
+                    acc = head_b[m]
+                    for j in range(hid):
+                        acc += weighted[u, j] * m_out[m, row, j]
+                    out[m, s, b, u] = _sig(acc)

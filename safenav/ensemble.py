@@ -245,8 +245,8 @@ class LSTMEnsemble(nn.Module):
             generator: source of the dropout masks.
             dropout: False gives each member's deterministic prediction S times.
             backend: ``"torch"`` (differentiable), ``"compiled"`` (``safenav._lstm_kernel``,
-                inference only, faster when every sample runs its own LSTM), or ``"auto"``:
-                compiled when gradients are off and input or recurrent masks are active.
+                inference only; with output masks alone it runs one LSTM per member and
+                episode, as the torch path does), or ``"auto"``: compiled when gradients are off.
         """
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; valid: {list(BACKENDS)}")
@@ -269,8 +269,8 @@ class LSTMEnsemble(nn.Module):
         # Without input or recurrent masks every dropout sample of a member runs the same
         # LSTM: run it once per episode and let the output masks make the samples.
         shared = mask_in is None and masks["recurrent"] is None
-        if backend == "compiled" or (backend == "auto" and not shared and not torch.is_grad_enabled()):
-            return self._compiled_samples(history, history_valid, obs, masks)
+        if backend == "compiled" or (backend == "auto" and not torch.is_grad_enabled()):
+            return self._compiled_samples(history, history_valid, obs, masks, shared)
         reps = 1 if shared else s
         rows = reps * b  # row = (sample, episode)
         hist = history.unsqueeze(0).expand(reps, -1, -1, -1).reshape(1, rows, cfg.history_length, cfg.input_size)
@@ -309,8 +309,8 @@ class LSTMEnsemble(nn.Module):
             logits = torch.baddbmm(self.head_bias, h_last.reshape(m, rows * p, hid), self.head_weight)
         return torch.sigmoid(logits).reshape(m, s, b, p)
 
-    def _compiled_samples(self, history, history_valid, obs, masks) -> torch.Tensor:
-        from safenav._lstm_kernel import primitive_probabilities
+    def _compiled_samples(self, history, history_valid, obs, masks, shared: bool) -> torch.Tensor:
+        from safenav._lstm_kernel import primitive_probabilities, primitive_probabilities_shared
 
         cfg = self.config
         b = obs.shape[0]
@@ -324,6 +324,13 @@ class LSTMEnsemble(nn.Module):
             return np.ones((cfg.num_members, rows, width), np.float32) if m is None else arr(m)
 
         out = np.empty((cfg.num_members, cfg.num_dropout_samples, b, cfg.num_primitives), dtype=np.float32)
+        if shared:  # every sample of a member runs the same LSTM; the output masks make the samples
+            primitive_probabilities_shared(
+                arr(self.weight_ih), arr(self.weight_hh), arr(self.bias[:, 0]), arr(self.head_weight[:, :, 0]),
+                arr(self.head_bias[:, 0, 0]), arr(history), np.ascontiguousarray(history_valid.numpy()), arr(obs),
+                mask("output", cfg.hidden_size), out,
+            )  # fmt: skip
+            return torch.from_numpy(out)
         primitive_probabilities(
             arr(self.weight_ih), arr(self.weight_hh), arr(self.bias[:, 0]), arr(self.head_weight[:, :, 0]),
             arr(self.head_bias[:, 0, 0]), arr(history), np.ascontiguousarray(history_valid.numpy()), arr(obs),

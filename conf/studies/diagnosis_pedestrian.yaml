@@ -1,6 +1,6 @@
 # Diagnosis, H2: the pedestrian and the time step of training. Tuning seeds 100-104 (no reported claim uses them); sessions of
 # conf/budget/diagnosis.yaml (12 cycles x 64 episodes x 100 training steps) unless the cells are sizes.
-# At the smoke and quick budgets only the first two cells run (enough to test the pipeline).
+# At the smoke and quick budgets only the base cell runs (enough to test the pipeline).
 experiment: diagnosis
 role: diagnosis
 diagnosis: {title: "H2: the pedestrian and the time step of training", by: cell}
@@ -8,6 +8,6 @@ seed_start: 100
 sweep: ["model=aware,unaware", "+scenario=all", detection=true]
 seeds: {smoke: 2, quick: 2, paper: 5}
 budget:
-  smoke: [budget=smoke, "+setting=base,ped_rvo_dt01"]
-  quick: [budget=quick, "+setting=base,ped_rvo_dt01"]
+  smoke: [budget=smoke, "+setting=base"]
+  quick: [budget=quick, "+setting=base"]
   paper: [budget=diagnosis, "+setting=base,ped_labrvo_dt01,ped_rvo_dt02,ped_rvo_dt01,ped_noncooperative,ped_share025"]
