@@ -20,10 +20,19 @@ or static"):
                    it must turn more), that sees the robot standing at first.
 ``noncooperative`` straight at its goal at its preferred speed, ignoring the robot.
 ``static``         does not move.
+``ga3c``           GA3C-CADRL (Everett et al. 2018), the lab's released network
+                   (:mod:`safenav.ga3c`; its weights are converted once with
+                   ``python -m safenav.ga3c convert``) with the robot as its only
+                   other agent: each step it turns its heading by the chosen
+                   action's angle and walks at that action's fraction of its
+                   preferred speed (the package's unicycle dynamics).
 =================  ==============================================================
 
-A learned policy (GA3C-CADRL) fits the same interface: subclass
-:class:`PedestrianPolicy` and add it to :data:`PEDESTRIAN_POLICIES`.
+Other policies fit the same interface: subclass :class:`PedestrianPolicy` and
+add it to :data:`PEDESTRIAN_POLICIES`. A policy with a state of its own keeps it
+in a row of the :class:`~safenav.state.BatchState` (as ``labrvo`` and ``ga3c``
+keep their heading in ``ped_heading``) and sets it afresh on an episode's first
+step (``state.steps == 0``).
 """
 
 from __future__ import annotations
@@ -40,6 +49,7 @@ from safenav.state import BatchState
 
 __all__ = [
     "PEDESTRIAN_POLICIES",
+    "GA3CPedestrian",
     "LabRVOPedestrian",
     "NonCooperativePedestrian",
     "PedestrianPolicy",
@@ -205,9 +215,56 @@ class LabRVOPedestrian(RVOPedestrian):
         super().__init__(time_horizon, radius_inflation, responsibility, turn_limit, robot_at_rest_first_step)
 
 
+class GA3CPedestrian(PedestrianPolicy):
+    """GA3C-CADRL pedestrian: the released network picks a (speed, heading change) pair each step.
+
+    One forward pass of the network serves every episode of the batch. The
+    pedestrian's heading is the state row ``ped_heading``: it faces its goal on an
+    episode's first step (the package's default start) and turns from there.
+
+    Args:
+        weights: the converted weights file; None looks where
+            :func:`safenav.ga3c.weights_path` says. Missing weights raise a
+            ValueError that names the convert command.
+    """
+
+    name = "ga3c"
+
+    def __init__(self, weights: str | None = None) -> None:
+        if weights is not None and not isinstance(weights, str):
+            raise ValueError(f"weights must be a file path (str) or None, got {weights!r}")
+        from safenav import ga3c  # torch loads only for this policy
+
+        self.weights = weights
+        self.network = ga3c.load_network(weights)
+
+    def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        import torch
+
+        from safenav import ga3c
+
+        first = state.steps == 0
+        if first.any():
+            to_goal = np.arctan2(state.ped_goal_y - state.ped_y, state.ped_goal_x - state.ped_x)
+            state.ped_heading[first] = to_goal[first]
+        obs = torch.from_numpy(ga3c.observations(state))  # (n_envs, OBS_LEN)
+        with torch.no_grad():
+            actions = ga3c.pick_actions(self.network(obs))  # (n_envs,)
+        speed_fraction, turn = ga3c.ACTIONS[actions].T
+        heading = state.ped_heading + turn
+        heading = (heading + np.pi) % (2 * np.pi) - np.pi
+        state.ped_heading[:] = heading
+        speed = state.ped_speed * speed_fraction
+        return speed * np.cos(heading), speed * np.sin(heading)
+
+    def __repr__(self) -> str:
+        return f"GA3CPedestrian(weights={self.weights!r})"
+
+
 #: Policy name -> class. The names are the values of the env's ``pedestrian`` argument.
 PEDESTRIAN_POLICIES: dict[str, type[PedestrianPolicy]] = {
-    cls.name: cls for cls in (RVOPedestrian, LabRVOPedestrian, NonCooperativePedestrian, StaticPedestrian)
+    cls.name: cls
+    for cls in (RVOPedestrian, LabRVOPedestrian, NonCooperativePedestrian, StaticPedestrian, GA3CPedestrian)
 }
 
 

@@ -67,7 +67,7 @@ def case(kind: str, payload, pattern: str, label: str):
 CASES = [
     # --- sweep: unknown choices and keys
     case("sweep", ["model=nope"], r"Could not find 'model/nope'\. Valid options for 'model': aware, unaware\.", "unknown-model"),
-    case("sweep", ["pedestrian=ga3c"], r"'pedestrian/ga3c'\. Valid options for 'pedestrian': noncooperative, rvo, static", "unknown-pedestrian"),
+    case("sweep", ["pedestrian=nope"], r"'pedestrian/nope'\. Valid options for 'pedestrian': ga3c, labrvo, noncooperative, rvo, static", "unknown-pedestrian"),
     case("sweep", ["model=aware,nope"], r"'model/nope'\. Valid options for 'model': aware, unaware", "unknown-model-in-sweep-axis"),
     case("sweep", ["+scenario=bogus"], r"'scenario/bogus'\. Valid options for 'scenario': all, dropped, mask_pos, mask_vel, noise, train", "unknown-scenario"),
     case("sweep", ["env.nonsense=1"], r"'env' has no key 'nonsense'\. Keys that exist in 'env': crossing_angle, .*\bdt\b.*timing_jitter", "unknown-key"),
@@ -165,7 +165,7 @@ CASES = [
     case("library", lambda: ObservationCorruption(drop_prob=1.5), r"drop_prob must lie in \[0, 1\], got 1\.5", "drop-prob-above-1"),
     case("library", lambda: EnvConfig(dt=NAN), r"dt must be a finite number > 0, got nan", "env-dt-nan"),
     case("library", lambda: EnvConfig(pedestrian="nope"),
-         r"unknown pedestrian policy 'nope'; valid choices: \['noncooperative', 'rvo', 'static'\]", "unknown-pedestrian"),
+         r"unknown pedestrian policy 'nope'; valid choices: \['ga3c', 'labrvo', 'noncooperative', 'rvo', 'static'\]", "unknown-pedestrian"),
     case("library", _train_on_nothing, r"the experience set is empty: add episodes \(ExperienceSet\.add\) before training", "train-on-empty-set"),
 ]  # fmt: skip
 
