@@ -9,10 +9,11 @@ PYRVO_VERSION ?= 0.4.3
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.safenav-installed
 TEST_STAMP := $(VENV)/.safenav-test-installed
+GA3C_STAMP := $(VENV)/.safenav-ga3c-installed
 PYTEST_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv reproduce sweep-smoke demo ui test test-all lint format bench clean
+.PHONY: help venv ga3c reproduce sweep-smoke demo ui test test-all lint format bench clean
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-10s %s\n", $$1, $$2}'
@@ -28,6 +29,16 @@ $(TEST_STAMP): $(STAMP)
 	touch $@
 
 venv: $(STAMP) ## Create or update the virtual environment (.venv)
+
+# The lab's package is installed with --no-deps: the converter reads only its checkpoint files,
+# and its declared dependencies (gym, moviepy, PyOpenGL, an old imageio, ...) are not needed.
+$(GA3C_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,ga3c]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps "$$($(BIN)/python -m safenav.ga3c requirement)"
+	touch $@
+
+ga3c: $(GA3C_STAMP) ## GA3C-CADRL pedestrian: install TensorFlow and gym-collision-avoidance, convert the released weights
+	$(BIN)/python -m safenav.ga3c convert
 
 BUDGET ?= paper
 # Seeds of the Table 1 study; empty: the study file's count for the budget (20 at paper).

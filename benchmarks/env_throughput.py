@@ -3,6 +3,9 @@
 Prints the figures and writes results/benchmarks/env_throughput.json. Each figure
 is the median over repeated timed chunks measured in this one run; targets:
 single env >= 10,000 steps/s, vector env >= 1,000,000 env-steps/s at 256 envs.
+The vector env with the GA3C-CADRL pedestrian (one forward of its network per
+step for all 256 episodes) is measured too when its converted weights exist
+(``make ga3c``); it has no target.
 
     python benchmarks/env_throughput.py [--seconds 20]
 """
@@ -43,6 +46,17 @@ def vector_chunk(env, actions: np.ndarray) -> float:
     return actions.shape[0] * actions.shape[1] / _common.timed(run)
 
 
+def ga3c_vector_rates(actions: np.ndarray, repeats: int) -> tuple[list[float], str | None]:
+    """Env-steps/s of the vector env with the GA3C pedestrian, or no figures and why."""
+    try:
+        vector = safenav.PedestrianAvoidanceVectorEnv(N_ENVS, pedestrian="ga3c")
+    except ValueError as err:  # no converted weights
+        return [], str(err)
+    vector.reset(seed=0)
+    vector_chunk(vector, actions[:5])
+    return [vector_chunk(vector, actions) for _ in range(repeats)], None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="rough total time budget")
@@ -65,6 +79,7 @@ def main() -> None:
     for _ in range(repeats):
         single_rates.append(single_chunk(single, single_actions))
         vector_rates.append(vector_chunk(vector, vector_actions))
+    ga3c_rates, ga3c_missing = ga3c_vector_rates(vector_actions[:50], repeats)
     figures = {
         "single_env_steps_per_s": _common.median(single_rates),
         "vector_env_steps_per_s": _common.median(vector_rates),
@@ -74,6 +89,9 @@ def main() -> None:
         "repeats": repeats,
         "single_env_steps_per_s_all": single_rates,
         "vector_env_steps_per_s_all": vector_rates,
+        "ga3c_vector_env_steps_per_s": _common.median(ga3c_rates) if ga3c_rates else None,
+        "ga3c_vector_env_steps_per_s_all": ga3c_rates,
+        "ga3c_missing": ga3c_missing,
         "targets": {"single_env_steps_per_s": SINGLE_TARGET, "vector_env_steps_per_s": VECTOR_TARGET},
         "machine": _common.machine(),
     }
@@ -84,6 +102,10 @@ def main() -> None:
     print(
         f"vector env ({N_ENVS} envs, RVO):    {figures['vector_env_steps_per_s']:>12,.0f} env-steps/s (target >= {VECTOR_TARGET:,})"
     )
+    if ga3c_rates:
+        print(f"vector env ({N_ENVS} envs, GA3C):   {figures['ga3c_vector_env_steps_per_s']:>12,.0f} env-steps/s")
+    else:
+        print(f"vector env ({N_ENVS} envs, GA3C): not measured: {ga3c_missing}")
     print(f"medians of {repeats} timed chunks each; written to {path}")
 
 

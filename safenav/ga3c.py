@@ -320,6 +320,7 @@ def _graph_constants(meta_path: Path, tf) -> tuple[np.ndarray, np.ndarray]:
 
 def state_dict_from_checkpoint(prefix: str | os.PathLike) -> dict[str, torch.Tensor]:
     """A :class:`GA3CNetwork` state dict from the TensorFlow checkpoint ``prefix`` (needs TensorFlow)."""
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")  # TensorFlow's start-up notices about CPU features
     try:
         import tensorflow as tf
     except ImportError:
@@ -368,9 +369,13 @@ def main(argv: list[str] | None = None) -> None:
     conv = sub.add_parser("convert", help="write the torch weights from the installed gym-collision-avoidance")
     conv.add_argument("--out", default=None, help=f"weights file (default: ${WEIGHTS_ENV_VAR} or the user cache)")
     sub.add_parser("where", help="print where the weights are looked for")
+    sub.add_parser("requirement", help="print the pip requirement of the package that holds the checkpoint")
     args = parser.parse_args(argv)
     if args.command == "where":
         print(weights_path())
+        return
+    if args.command == "requirement":
+        print(f"{DISTRIBUTION}=={DISTRIBUTION_VERSION}")
         return
     try:
         path = convert(args.out)
