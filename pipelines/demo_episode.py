@@ -4,7 +4,9 @@
 
 The robot drives straight for its goal (``goal_seeking_action``), so the figure
 shows the pedestrian policies, not a learned agent: the RVO pedestrian gives way,
-the non-cooperative one walks into the robot.
+the non-cooperative one walks into the robot. The GA3C-CADRL pedestrian gets a
+panel when its converted weights exist (``make ga3c``); without them the figure
+has the other three and says so on the console.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from safenav.baselines import goal_seeking_action  # noqa: E402
 from safenav.render import plot_episode, record_episode  # noqa: E402
 
 POLICIES = ("rvo", "noncooperative", "static")
+LEARNED = "ga3c"
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -30,9 +33,13 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--out", type=Path, default=Path("docs/episode.png"), help="PNG to write")
     parser.add_argument("--seed", type=int, default=3, help="episode seed (the same crossing for every policy)")
     args = parser.parse_args(argv)
-    fig, axes = plt.subplots(1, len(POLICIES), figsize=(6 * len(POLICIES), 6))
-    for ax, policy in zip(axes, POLICIES, strict=True):
-        env = gym.make(safenav.ENV_ID, pedestrian=policy)
+    envs = {policy: gym.make(safenav.ENV_ID, pedestrian=policy) for policy in POLICIES}
+    try:
+        envs[LEARNED] = gym.make(safenav.ENV_ID, pedestrian=LEARNED)
+    except ValueError as err:  # no converted weights
+        print(f"no {LEARNED} panel: {err}")
+    fig, axes = plt.subplots(1, len(envs), figsize=(6 * len(envs), 6))
+    for ax, (policy, env) in zip(axes, envs.items(), strict=True):
         record = record_episode(env, goal_seeking_action, seed=args.seed)
         outcome = "collision" if record.collision else "goal" if record.goal_reached else "timeout"
         plot_episode(record, ax=ax, title=f"pedestrian: {policy} -> {outcome} ({record.num_steps * record.dt:.1f} s)")
