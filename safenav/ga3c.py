@@ -74,6 +74,7 @@ __all__ = [
     "convert",
     "load_network",
     "observations",
+    "pick_actions",
     "state_dict_from_checkpoint",
     "weights_path",
 ]

@@ -165,11 +165,8 @@ def test_weights_load_only_with_a_matching_checksum(tmp_path, rng):
 
 
 def test_convert_without_the_package_says_how_to_install(monkeypatch, tmp_path):
-    def absent(name):
-        raise metadata.PackageNotFoundError(name)
-
-    monkeypatch.setattr(metadata, "distribution", absent)
-    with pytest.raises(ValueError, match=r"gym-collision-avoidance is not installed; install .* `make ga3c`"):
+    monkeypatch.setattr(ga3c, "DISTRIBUTION", "safenav-test-no-such-distribution")  # a real, failing lookup
+    with pytest.raises(ValueError, match=r"safenav-test-no-such-distribution is not installed; .*`make ga3c`"):
         ga3c.convert(tmp_path / "out.pt")
     assert not any(tmp_path.iterdir())
 
