@@ -143,13 +143,22 @@ class GA3CNetwork(nn.Module):
         host = z[:, 1 : 1 + HOST_FIELDS]  # (batch, 4)
         others = z[:, 1 + HOST_FIELDS :].reshape(batch, MAX_OTHER_AGENTS, OTHER_AGENT_FIELDS)
         steps = int(num_other.max()) if batch else 0
-        if steps > 0:
+        if steps == 1:
+            # One agent (the pedestrian's case, every step): the LSTM cell once from a zero state,
+            # written out because nn.LSTM's call costs several times this arithmetic.
+            gates = nn.functional.linear(
+                others[:, 0], self.lstm.weight_ih_l0, self.lstm.bias_ih_l0 + self.lstm.bias_hh_l0
+            )
+            in_gate, _, cell_gate, out_gate = gates.chunk(4, dim=1)  # the forget gate meets a zero cell
+            last = torch.sigmoid(out_gate) * torch.tanh(torch.sigmoid(in_gate) * torch.tanh(cell_gate))
+        elif steps > 1:
             outputs, _ = self.lstm(others[:, :steps])  # (batch, steps, 64)
-            # The hidden state after each row's own last agent; zero for a row that sees none.
+            # The hidden state after each row's own last agent.
             last = outputs[torch.arange(batch), (num_other - 1).clamp(min=0)]  # (batch, 64)
-            last = last * (num_other > 0).unsqueeze(1).to(last.dtype)
         else:
             last = obs.new_zeros(batch, LSTM_UNITS)
+        if steps > 0:
+            last = last * (num_other > 0).unsqueeze(1).to(last.dtype)  # zero for a row that sees no agent
         h = torch.relu(self.layer1(torch.cat([host, last], dim=1)))
         h = torch.relu(self.layer2(h))
         h = torch.relu(self.fullyconnected1(h))

@@ -222,8 +222,8 @@ def test_rvo_time_horizon_is_configurable():
     "kwargs, message",
     [
         (
-            {"pedestrian": "ga3c"},
-            r"unknown pedestrian policy 'ga3c'; valid choices: \['labrvo', 'noncooperative', 'rvo', 'static'\]",
+            {"pedestrian": "nope"},
+            r"unknown pedestrian policy 'nope'; valid choices: \['ga3c', 'labrvo', 'noncooperative', 'rvo', 'static'\]",
         ),
         ({"robot_radius": 0.0}, "robot_radius must be a finite number > 0"),
         ({"pedestrian_radius": -0.5}, "pedestrian_radius must be a finite number > 0"),

@@ -120,15 +120,16 @@ def test_observation_is_in_the_pedestrians_goal_frame():
     assert not obs[:, 12:].any()  # the other 18 agent slots are empty
 
 
-def test_network_reads_only_the_agents_it_is_told_of(rng):
+@pytest.mark.parametrize("most", [1, 2])  # a batch seeing one agent at most takes a shorter path
+def test_network_reads_only_the_agents_it_is_told_of(rng, most):
     torch.manual_seed(0)
     network = ga3c.GA3CNetwork().eval()
     obs = torch.from_numpy(_random_observations(rng, 64))
-    obs[:, 0] = torch.from_numpy(rng.integers(0, 3, 64).astype(np.float32))  # 0, 1 or 2 agents
+    obs[:, 0] = torch.from_numpy(rng.integers(0, most + 1, 64).astype(np.float32))  # 0 to `most` agents
     probs = network(obs)
     np.testing.assert_allclose(probs.sum(1).detach().numpy(), 1.0, rtol=1e-6)
     noisy = obs.clone()
-    noisy[:, 5 + 2 * 7 :] += 3.0  # slots beyond the count: ignored
+    noisy[:, 5 + most * 7 :] += 3.0  # slots beyond every count: ignored
     torch.testing.assert_close(network(noisy), probs, rtol=0, atol=0)
     counted = obs[:, 0] > 0
     moved = obs.clone()
@@ -260,11 +261,13 @@ def test_torch_network_matches_the_released_tensorflow_graph(tmp_path):
         _missing("the ga3c extra (tensorflow, gym-collision-avoidance) is not installed (`make ga3c`)")
     path = ga3c.convert(tmp_path / ga3c.WEIGHTS_FILE)
     rng = np.random.default_rng(2018)
-    # Half with the robot as the one other agent (the pedestrian's case), half with 0-19 agents.
+    # Half with the robot as the one other agent (the pedestrian's case), half with 0-19 agents;
+    # the network runs them apart, since a batch that sees one agent at most takes a shorter path.
     obs = np.concatenate([_random_observations(rng, 500, num_other=1), _random_observations(rng, 500)])
     expected = _tensorflow_probabilities(obs)
+    network = ga3c.load_network(path)
     with torch.no_grad():
-        actual = ga3c.load_network(path)(torch.from_numpy(obs)).numpy()
+        actual = np.concatenate([network(torch.from_numpy(half)).numpy() for half in (obs[:500], obs[500:])])
     np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-5)
     np.testing.assert_array_equal(actual.argmax(1), expected.argmax(1))
     assert len(np.unique(expected.argmax(1))) >= 5  # the observations exercise many actions, not one
