@@ -309,3 +309,18 @@ def test_ga3c_pedestrian_avoids_a_head_on_robot_and_reaches_its_goal(released_we
 def test_ga3c_environment_passes_gymnasium_checks(released_weights):
     env = gym.make(safenav.ENV_ID, pedestrian="ga3c", pedestrian_kwargs={"weights": released_weights})
     check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_sweep_takes_pedestrian_ga3c_and_refuses_missing_weights_before_writing(tmp_path):
+    from pipelines import sweep
+    from pipelines.config import ConfigError
+
+    weights = tmp_path / "net.pt"
+    _save_random_network(weights)
+    base = ["budget=smoke", "seed=0", "pedestrian=ga3c", f"paths.cache={tmp_path / 'cache'}",
+            f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"]  # fmt: skip
+    plan = sweep.plan([*base, f"pedestrian.kwargs.weights={weights}"], prepare=False)
+    assert {spec.job.env.pedestrian for spec in plan.jobs} == {"ga3c"}
+    with pytest.raises(ConfigError, match=r"GA3C-CADRL weights not found at .*nowhere\.pt.*python -m safenav\.ga3c"):
+        sweep.plan([*base, f"pedestrian.kwargs.weights={tmp_path / 'nowhere.pt'}"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["net.pt", "net.pt.sha256"]
