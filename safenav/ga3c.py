@@ -69,6 +69,7 @@ __all__ = [
     "MAX_OTHER_AGENTS",
     "NUM_ACTIONS",
     "OBS_LEN",
+    "ROBOT_VELOCITY",
     "WEIGHTS_ENV_VAR",
     "GA3CNetwork",
     "convert",
@@ -93,6 +94,8 @@ OTHER_AGENT_FIELDS = 7
 #: Other agents the released network reads (its input was built for 19).
 MAX_OTHER_AGENTS = 19
 OBS_LEN = 1 + HOST_FIELDS + MAX_OTHER_AGENTS * OTHER_AGENT_FIELDS
+#: Columns of the robot's velocity (ego frame) in the pedestrian's observation.
+ROBOT_VELOCITY = slice(7, 9)
 LSTM_UNITS = 64
 HIDDEN_UNITS = 256
 

@@ -226,16 +226,21 @@ class GA3CPedestrian(PedestrianPolicy):
         weights: the converted weights file; None looks where
             :func:`safenav.ga3c.weights_path` says. Missing weights raise a
             ValueError that names the convert command.
+        robot_at_rest_first_step: the first step of an episode sees the robot
+            standing, as in the package's simulator, where every agent starts at rest.
     """
 
     name = "ga3c"
 
-    def __init__(self, weights: str | None = None) -> None:
+    def __init__(self, weights: str | None = None, robot_at_rest_first_step: bool = True) -> None:
         if weights is not None and not isinstance(weights, str):
             raise ValueError(f"weights must be a file path (str) or None, got {weights!r}")
+        if not isinstance(robot_at_rest_first_step, bool):
+            raise ValueError(f"robot_at_rest_first_step must be true or false, got {robot_at_rest_first_step!r}")
         from safenav import ga3c  # torch loads only for this policy
 
         self.weights = weights
+        self.robot_at_rest_first_step = robot_at_rest_first_step
         self.network = ga3c.load_network(weights)
 
     def velocities(self, state: BatchState, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -248,6 +253,8 @@ class GA3CPedestrian(PedestrianPolicy):
             to_goal = np.arctan2(state.ped_goal_y - state.ped_y, state.ped_goal_x - state.ped_x)
             state.ped_heading[first] = to_goal[first]
         obs = torch.from_numpy(ga3c.observations(state))  # (n_envs, OBS_LEN)
+        if self.robot_at_rest_first_step and first.any():
+            obs[torch.from_numpy(first), ga3c.ROBOT_VELOCITY] = 0.0
         with torch.no_grad():
             actions = ga3c.pick_actions(self.network(obs))  # (n_envs,)
         speed_fraction, turn = ga3c.ACTIONS[actions].T
@@ -258,7 +265,7 @@ class GA3CPedestrian(PedestrianPolicy):
         return speed * np.cos(heading), speed * np.sin(heading)
 
     def __repr__(self) -> str:
-        return f"GA3CPedestrian(weights={self.weights!r})"
+        return f"GA3CPedestrian(weights={self.weights!r}, robot_at_rest_first_step={self.robot_at_rest_first_step})"
 
 
 #: Policy name -> class. The names are the values of the env's ``pedestrian`` argument.

@@ -172,10 +172,12 @@ def test_convert_without_the_package_says_how_to_install(monkeypatch, tmp_path):
     assert not any(tmp_path.iterdir())
 
 
-def test_ga3c_pedestrian_faces_its_goal_on_an_episodes_first_step(tmp_path):
+@pytest.mark.parametrize("robot_at_rest", [True, False])
+def test_ga3c_pedestrian_starts_an_episode_facing_its_goal(tmp_path, robot_at_rest):
     path = tmp_path / "net.pt"
     network = _save_random_network(path)
-    config = EnvConfig(pedestrian="ga3c", pedestrian_kwargs={"weights": str(path)})
+    kwargs = {"weights": str(path), "robot_at_rest_first_step": robot_at_rest}
+    config = EnvConfig(pedestrian="ga3c", pedestrian_kwargs=kwargs)
     sim = Simulator(config, 2)
     episode = sample_episode(np.random.default_rng(0), config)
     sim.set_episodes([0, 1], [episode, episode])
@@ -185,22 +187,28 @@ def test_ga3c_pedestrian_faces_its_goal_on_an_episodes_first_step(tmp_path):
     fresh = BatchState(2)  # the same episodes with the heading a new episode should have
     fresh.data[:] = sim.state.data
     fresh.ped_heading[:] = facing
-    with torch.no_grad():
-        chosen = network(torch.from_numpy(ga3c.observations(fresh))).argmax(1).numpy()
-    vx, vy = sim.policy.velocities(sim.state, config.dt)
+    expected = ga3c.observations(fresh)
+    assert np.abs(expected[:, ga3c.ROBOT_VELOCITY]).max() > 0.5  # the robot does move
+    if robot_at_rest:
+        expected[:, ga3c.ROBOT_VELOCITY] = 0.0
+    seen = []  # what the policy feeds its network, caught by a forward hook
+    hook = sim.policy.network.register_forward_pre_hook(lambda module, args: seen.append(args[0].numpy().copy()))
+    try:
+        vx, vy = sim.policy.velocities(sim.state, config.dt)
+        sim.step(np.full(2, STRAIGHT))  # later steps see the robot move, and turn the heading they find
+        sim.state.ped_heading[:] = facing + 1.0
+        later = ga3c.observations(sim.state)
+        sim.policy.velocities(sim.state, config.dt)
+    finally:
+        hook.remove()
+    np.testing.assert_array_equal(seen[0], expected)
+    np.testing.assert_array_equal(seen[2], later)  # seen[1] is the step's own call
     np.testing.assert_array_equal(vx[0], vx[1])
-    np.testing.assert_array_equal(vy[0], vy[1])
-    turned = facing + ga3c.ACTIONS[chosen, 1]
-    np.testing.assert_allclose(np.cos(sim.state.ped_heading), np.cos(turned), atol=1e-12)
-    np.testing.assert_allclose(np.sin(sim.state.ped_heading), np.sin(turned), atol=1e-12)
-    sim.step(np.full(2, STRAIGHT))  # later steps turn the heading they find, not the goal's direction
-    sim.state.ped_heading[:] = facing + 1.0
-    fresh.data[:] = sim.state.data
     with torch.no_grad():
-        chosen = network(torch.from_numpy(ga3c.observations(fresh))).argmax(1).numpy()
-    sim.policy.velocities(sim.state, config.dt)
+        chosen = network(torch.from_numpy(later)).argmax(1).numpy()
     turned = facing + 1.0 + ga3c.ACTIONS[chosen, 1]
     np.testing.assert_allclose(np.cos(sim.state.ped_heading), np.cos(turned), atol=1e-12)
+    np.testing.assert_allclose(np.sin(sim.state.ped_heading), np.sin(turned), atol=1e-12)
 
 
 def test_ga3c_pedestrian_moves_as_the_packages_unicycle(tmp_path):
