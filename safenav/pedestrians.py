@@ -37,6 +37,7 @@ step (``state.steps == 0``).
 
 from __future__ import annotations
 
+import os
 from typing import ClassVar
 
 import numpy as np
@@ -232,14 +233,14 @@ class GA3CPedestrian(PedestrianPolicy):
 
     name = "ga3c"
 
-    def __init__(self, weights: str | None = None, robot_at_rest_first_step: bool = True) -> None:
-        if weights is not None and not isinstance(weights, str):
-            raise ValueError(f"weights must be a file path (str) or None, got {weights!r}")
+    def __init__(self, weights: str | os.PathLike | None = None, robot_at_rest_first_step: bool = True) -> None:
+        if weights is not None and not isinstance(weights, str | os.PathLike):
+            raise ValueError(f"weights must be a file path or None, got {weights!r}")
         if not isinstance(robot_at_rest_first_step, bool):
             raise ValueError(f"robot_at_rest_first_step must be true or false, got {robot_at_rest_first_step!r}")
         from safenav import ga3c  # torch loads only for this policy
 
-        self.weights = weights
+        self.weights = None if weights is None else os.fspath(weights)
         self.robot_at_rest_first_step = robot_at_rest_first_step
         self.network = ga3c.load_network(weights)
 

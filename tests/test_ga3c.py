@@ -332,3 +332,14 @@ def test_sweep_takes_pedestrian_ga3c_and_refuses_missing_weights_before_writing(
     with pytest.raises(ConfigError, match=r"GA3C-CADRL weights not found at .*nowhere\.pt.*python -m safenav\.ga3c"):
         sweep.plan([*base, f"pedestrian.kwargs.weights={tmp_path / 'nowhere.pt'}"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["net.pt", "net.pt.sha256"]
+
+
+def test_ga3c_pedestrian_checks_its_arguments(tmp_path):
+    with pytest.raises(ValueError, match=r"weights must be a file path or None, got 3"):
+        EnvConfig(pedestrian="ga3c", pedestrian_kwargs={"weights": 3})
+    with pytest.raises(ValueError, match=r"robot_at_rest_first_step must be true or false, got 'yes'"):
+        EnvConfig(pedestrian="ga3c", pedestrian_kwargs={"robot_at_rest_first_step": "yes"})
+    path = tmp_path / "net.pt"
+    _save_random_network(path)
+    policy = EnvConfig(pedestrian="ga3c", pedestrian_kwargs={"weights": path}).policy  # a Path does too
+    assert repr(policy) == f"GA3CPedestrian(weights={str(path)!r}, robot_at_rest_first_step=True)"
