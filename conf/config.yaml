@@ -18,6 +18,8 @@ task: navigation   # navigation (train, then evaluate) or novelty_1d (the 1-D st
 seed: 0            # training-session seed; sweep several with seed=range(20) or seed=0,3,5
 study: default     # one MLflow experiment per study
 n_jobs: -1         # joblib workers for the sweep (-1: all cores), one torch thread each
+oversubscribe: false  # true lets n_jobs exceed the core count (else it is capped at the cores)
+max_jobs: 2000     # the sweep refuses more combinations than this (checked before any is composed)
 progress: true     # progress bars (false for CI logs)
 detection: false   # also run fixed-state novelty detection (AUROC) once per training session
 cell: default      # name of the settings cell (conf/setting/*.yaml set it), a tag of every run

@@ -19,7 +19,8 @@ import os
 import sys
 from pathlib import Path
 
-from pipelines.config import ConfigError, allows_external, check_output_location, compose_config
+from pipelines.config import ConfigError, check_name, check_results_location, check_tracking_uri, compose_config
+from pipelines.tracking import check_store
 
 EXIT_BAD_INPUT = 2
 METRICS = ("collision_rate", "goal_rate", "timeout_rate", "time_to_goal", "uncertainty_sum_var")
@@ -125,17 +126,30 @@ def summarize(runs):
 
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    from mlflow.exceptions import MlflowException
+
     try:
         cfg = compose_config(args)
-        check_output_location(Path(str(cfg.paths.results)), "results", allows_external(cfg))
-        runs = load_runs(str(cfg.tracking.uri), str(cfg.tracking.experiment))
+        out = check_results_location(cfg)  # the study's name, and its folder, before anything is read or made
+        uri = check_tracking_uri(cfg)
+        wait = cfg.tracking.get("lock_timeout_s", 30)
+        if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
+            raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+        if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
+            raise ConfigError(f"there is no tracking store at {uri} (MLflow would make an empty one); run a sweep "
+                              f"first, or point tracking.uri at its store")  # fmt: skip
+        check_store(uri, float(wait))
+        runs = load_runs(uri, check_name(cfg.tracking.experiment, "tracking.experiment"))
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MlflowException as err:
+        print(f"error: cannot read the tracking store {str(cfg.tracking.uri)!r}: {str(err).splitlines()[0]}",
+              file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
     if runs.empty:
         print(f"error: experiment {cfg.tracking.experiment!r} has no evaluation runs yet", file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = Path(str(cfg.paths.results)) / str(cfg.study)
     out.mkdir(parents=True, exist_ok=True)
     runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
     summary = summarize(runs)

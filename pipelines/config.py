@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote, urlsplit
 
 from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
@@ -130,7 +131,44 @@ def compose_config(overrides: list[str]) -> DictConfig:
     finally:
         GlobalHydra.instance().clear()
     check_targets(OmegaConf.to_container(cfg))
+    check_additions(overrides)
     return cfg
+
+
+#: Nodes whose keys are free-form and checked by the library they feed (unknown keys raise there).
+FREE_FORM = ("layout.options", "pedestrian.kwargs")
+
+
+def check_additions(overrides: list[str]) -> None:
+    """ConfigError for ``+key=value`` (or ``++``) that adds a key nothing reads: a misspelt key, say.
+
+    Choosing a group option (``+scenario=noise``) and keys under :data:`FREE_FORM` nodes are additions
+    the pipeline reads; any other new key would be ignored silently.
+    """
+    added = [o for o in overrides if o.startswith("+") and not o.startswith("+scenario=")]
+    if not added:
+        return
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    base = None
+    for text, override in zip(added, OverridesParser.create().parse_overrides(added), strict=True):
+        key = override.key_or_group
+        if key in GROUPS or key.startswith(tuple(f"{node}." for node in FREE_FORM)):
+            continue
+        if override.is_force_add():  # ++key=value sets an existing key, or adds a new one
+            if base is None:
+                base = compose_config([o for o in overrides if not o.startswith("++")])
+            if OmegaConf.select(base, key, default=_MISSING) is not _MISSING:
+                continue
+        parent, _, leaf = key.rpartition(".")
+        keys = _keys_of(parent) if parent else sorted(str(k) for k in compose_config([]))
+        where = f"'{parent}'" if parent else "the config"
+        known = f"; keys that exist in {where}: {', '.join(keys)}" if keys else ""
+        raise ConfigError(f"{text!r} adds the key {key!r}, which nothing reads (a misspelt key?){known}. "
+                          "Set an existing key without '+'")  # fmt: skip
+
+
+_MISSING = object()
 
 
 def check_targets(node: Any, path: str = "") -> None:
@@ -153,6 +191,16 @@ def check_targets(node: Any, path: str = "") -> None:
 
 def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
     text = str(err).strip().splitlines()[0].rstrip(".") if str(err).strip() else type(err).__name__
+    several = re.match(r"Ambiguous value for argument '(.+)'$", text)
+    if several:
+        return (f"{several.group(1)!r} gives several values, but a stage (train, evaluate, aggregate, ...) takes "
+                "one value per key; the sweep takes many: python -m pipelines.sweep " + several.group(1) +
+                " (or run the stage once per value)")  # fmt: skip
+    foreign = [o for o in overrides if not o.isascii()]
+    if foreign and ("Lexer" in text or "token recognition" in text or "mismatched input" in text):
+        key, _, value = foreign[0].partition("=")
+        return (f"cannot parse {foreign[0]!r}: a value with characters outside ASCII must be quoted, "
+                f"e.g. {key}='{value}' (in the shell: \"{key}='{value}'\")")  # fmt: skip
     for group in GROUPS:
         if f"'{group}/" in text or f"group '{group}'" in text or f"In '{group}'" in text:
             return f"{text}. Valid options for '{group}': {', '.join(group_options(group))}."
@@ -205,18 +253,21 @@ class JobConfig:
         return {k: list(v) if len(v) > 1 else v[0] for k, v in self.episode_options}
 
 
-def _int(cfg: DictConfig, key: str, minimum: int, prefix: str = "") -> int:
+def _int(cfg: DictConfig, key: str, minimum: int, prefix: str = "", maximum: int | None = None) -> int:
     value = cfg.get(key)
     try:
         require_int(prefix + key, value, minimum)
     except ValueError as err:
         raise ConfigError(str(err)) from None
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{prefix}{key}={value} is too large: at most {maximum} (2**63 - 1; the random number "
+                          "generators take 64-bit seeds)")  # fmt: skip
     return value
 
 
 def build_job(cfg: DictConfig) -> JobConfig:
     """Turn one composed config (with at most one scenario) into library objects; ConfigError if invalid."""
-    seed = _int(cfg, "seed", 0)
+    seed = _int(cfg, "seed", 0, maximum=MAX_SEED)
     budget = cfg.budget
     try:
         env = EnvConfig.from_kwargs(
@@ -286,7 +337,7 @@ def build_novelty_1d(cfg: DictConfig) -> Novelty1DConfig:
     """The ``novelty_1d`` group of ``cfg`` as a checked :class:`Novelty1DConfig`; ConfigError if invalid."""
     node = cfg.novelty_1d
     p = "novelty_1d."
-    return Novelty1DConfig(seed=_int(cfg, "seed", 0), samples=_int(node, "samples", 2, p),
+    return Novelty1DConfig(seed=_int(cfg, "seed", 0, maximum=MAX_SEED), samples=_int(node, "samples", 2, p),
                            steps=_int(node, "steps", 1, p), dropout_samples=_int(node, "dropout_samples", 2, p))  # fmt: skip
 
 
@@ -298,14 +349,42 @@ def task_of(cfg: DictConfig) -> str:
     return str(task)
 
 
+#: Names that become paths (study, experiment): MLflow's length limit and one safe charset, no separators.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+NAME_LIMIT = 500
+#: The largest ``seed``: the evaluation seeds torch with 1_000_000 + seed (plus an episode index for the
+#: figures), and ``torch.Generator.manual_seed`` takes at most 2**64 - 1; this bound leaves room for both.
+MAX_SEED = 2**63 - 1
+
+
+def check_name(value: Any, what: str) -> str:
+    """``value`` as a name that may become a folder; ConfigError unless it is safe (see :data:`NAME_PATTERN`)."""
+    name = str(value)
+    if len(name) > NAME_LIMIT:
+        raise ConfigError(f"{what} is {len(name)} characters long ({name[:40]!r}...); a name that becomes a folder "
+                          f"and an MLflow experiment has at most {NAME_LIMIT}")  # fmt: skip
+    if not NAME_PATTERN.fullmatch(name):
+        raise ConfigError(f"{what}={name!r} cannot name a folder: use only letters, digits, '.', '_' and '-', not "
+                          "starting with '.' (no '/', no '..', no spaces), e.g. study=my_study-2")  # fmt: skip
+    return name
+
+
 def check_output_location(path: Path, what: str, allow_external: bool = False) -> None:
-    """ConfigError unless ``path`` lies inside the project or the system temp folder (or ``allow_external``).
+    """ConfigError unless ``path`` lies inside the project or the system temp folder (or ``allow_external``),
+    and no existing part of it is a file (the folder could not be made).
 
     Creates nothing: run it for every output location before :func:`check_writable`.
     """
+    resolved = Path(path).expanduser().resolve()
+    for part in (resolved, *resolved.parents):
+        if part.exists():
+            if not part.is_dir():
+                where = "" if part == resolved else f" (its part {str(part)!r} is a file)"
+                raise ConfigError(f"the {what} location {str(path)!r} is not a folder{where}; point it at a "
+                                  "folder, or at a path that does not exist yet")  # fmt: skip
+            break
     if allow_external:
         return
-    resolved = Path(path).expanduser().resolve()
     allowed = (ROOT.resolve(), Path(tempfile.gettempdir()).resolve())
     if not any(resolved.is_relative_to(folder) for folder in allowed):
         shown = repr(str(path)) + ("" if str(resolved) == str(path) else f" (resolved: {str(resolved)!r})")
@@ -323,14 +402,58 @@ def allows_external(cfg: DictConfig) -> bool:
 
 
 def check_output_locations(cfg: DictConfig) -> None:
-    """:func:`check_output_location` for the cache, the tracking folder and the artifact root of ``cfg``."""
+    """Every folder a run of ``cfg`` writes, checked before any is made: the names that become folders
+    (study, experiment), the tracking URI, and :func:`check_output_location` for the cache, the tracking
+    folder, the experiment's artifact folder and the study's results folder."""
     allow = allows_external(cfg)
+    experiment = check_name(cfg.tracking.experiment, "tracking.experiment")
+    uri = check_tracking_uri(cfg)
     check_output_location(Path(str(cfg.paths.cache)), "cache", allow)
-    folder = tracking_dir(str(cfg.tracking.uri))
+    folder = tracking_dir(uri)
     if folder is not None:  # None: a tracking server
         check_output_location(folder, "tracking", allow)
-    if cfg.tracking.artifact_root is not None:  # None: a tracking server's own artifact store
-        check_output_location(Path(str(cfg.tracking.artifact_root)), "MLflow artifact", allow)
+    root = cfg.tracking.artifact_root
+    if root is not None:  # None: a tracking server's own artifact store
+        if not Path(str(root)).expanduser().is_absolute():
+            raise ConfigError(f"tracking.artifact_root={str(root)!r} is a relative path; MLflow records it for "
+                              f"good, so give an absolute one, e.g. tracking.artifact_root={Path(str(root)).resolve()}")  # fmt: skip
+        check_output_location(Path(str(root)), "MLflow artifact", allow)
+        check_output_location(Path(str(root)).expanduser() / experiment, "MLflow artifact", allow)
+    check_results_location(cfg)
+
+
+def check_results_location(cfg: DictConfig) -> Path:
+    """``<paths.results>/<study>``, the folder ``pipelines.aggregate`` writes, after checking it."""
+    allow = allows_external(cfg)
+    study = check_name(cfg.study, "study")
+    results = Path(str(cfg.paths.results)).expanduser()
+    check_output_location(results, "results", allow)
+    check_output_location(results / study, "results", allow)
+    return results / study
+
+
+#: Tracking URIs the pipeline uses: a local SQLite file, a local file store, an MLflow server.
+TRACKING_SCHEMES = ("sqlite", "file", "http", "https")
+
+
+def check_tracking_uri(cfg: DictConfig) -> str:
+    """``tracking.uri`` of ``cfg``; ConfigError unless it is a URI of :data:`TRACKING_SCHEMES`."""
+    uri = str(cfg.tracking.uri)
+    from_env = os.environ.get("MLFLOW_TRACKING_URI") == uri
+    source = " (from the environment variable MLFLOW_TRACKING_URI)" if from_env else ""
+    scheme, _, rest = uri.partition(":")
+    ok = {"sqlite": rest.startswith("///") and len(rest) > 3 and not rest.endswith("/"),
+          "file": bool(rest.strip("/")), "http": re.fullmatch(r"//([^/\s:\[\]]+|\[[0-9a-fA-F:]+\])(:\d+)?(/\S*)?", rest) is not None}  # fmt: skip
+    ok["https"] = ok["http"]
+    if scheme not in TRACKING_SCHEMES or not ok[scheme]:
+        fix = " (unset it, or set it to one of these)" if from_env else ""
+        raise ConfigError(f"tracking.uri={uri!r}{source} is not a tracking URI this pipeline uses; valid forms: "
+                          "sqlite:////abs/path/mlflow.db (a local file), file:///abs/folder, http://HOST:PORT "
+                          f"(an MLflow server, with tracking=server){fix}")  # fmt: skip
+    if scheme == "file" and tracking_dir(uri) is None:
+        raise ConfigError(f"tracking.uri={uri!r}{source} names a file on another host; use file:///abs/folder "
+                          "or an MLflow server, http://HOST:PORT")  # fmt: skip
+    return uri
 
 
 def check_writable(path: Path, what: str) -> None:
@@ -346,9 +469,12 @@ def check_writable(path: Path, what: str) -> None:
 
 
 def tracking_dir(uri: str) -> Path | None:
-    """The folder of a ``sqlite:///`` or ``file:`` tracking URI (None for a server)."""
+    """The folder of a ``sqlite:///`` or ``file:`` tracking URI (None for a server, or a file on another host)."""
     if uri.startswith("sqlite:///"):
         return Path(uri.removeprefix("sqlite:///")).parent
     if uri.startswith("file:"):
-        return Path(uri.removeprefix("file:").lstrip("/") if uri.startswith("file://") else uri.removeprefix("file:"))
+        parsed = urlsplit(uri)
+        if parsed.netloc not in ("", "localhost"):
+            return None
+        return Path(unquote(parsed.path))  # file:///abs/path keeps its leading slash; file:rel stays relative
     return None

@@ -42,6 +42,7 @@ from pathlib import Path
 import yaml
 
 from pipelines import episode_figures, paper_results, sweep
+from pipelines.checks import check_sweep
 from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
 from pipelines.jobs import code_version, verified_bytes
 
@@ -169,9 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, study in studies.items():
             seeds = args.seeds if name == "table1" and args.seeds is not None else study.seeds[args.budget]
             overrides = study.overrides(args.budget, seeds, args.n_jobs, list(args.overrides))
-            combos = sweep.expand_overrides(overrides)
-            if combos:  # (an empty sweep: plan says so) --out first: plan creates the cache and tracking folders
-                check_output_location(args.out, "--out", allows_external(compose_config(combos[0])))
+            first = check_sweep(overrides)  # its size first: nothing is expanded before it is known
+            check_output_location(args.out, "--out", allows_external(compose_config(first)))
             plans[name] = sweep.plan(overrides, prepare=False)  # every study checked before anything is made
             commands[name] = "python -m pipelines.sweep " + " ".join(overrides)
         for plan in plans.values():

@@ -107,16 +107,12 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     With ``prepare=False`` nothing is created at all (see :func:`prepare_outputs`):
     a driver of several sweeps checks them all before it creates any folder.
     """
-    from pipelines.config import check_output_locations
+    from pipelines.checks import check_sweep, effective_n_jobs
 
+    # Size, n_jobs, names and output locations, before anything is expanded or created. Every job has the
+    # same paths (checked below), so the first one's are all of them.
+    check_sweep(overrides)
     combos = expand_overrides(overrides)
-    if not combos:
-        empty = [o for o in overrides if not expand_overrides([o])]
-        raise ConfigError(f"the sweep is empty: {' '.join(empty)} gives no values, so there is no job to run; "
-                          "give every swept key at least one value, e.g. seed=range(3) or seed=0,1,2")  # fmt: skip
-    # Every job has the same paths (checked below), so the first one's are all of them. Checked before
-    # check_writable creates any folder: a refused location leaves nothing behind.
-    check_output_locations(compose_config(combos[0]))
     trains: dict[str, JobSpec] = {}
     evaluations: dict[str, JobSpec] = {}
     detections: dict[str, JobSpec] = {}
@@ -139,14 +135,13 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
             "cache": Path(str(cfg.paths.cache)),
             "lock_timeout_s": cfg.tracking.get("lock_timeout_s", 30),
             "launcher": OmegaConf.to_container(cfg.launcher),
+            "oversubscribe": cfg.oversubscribe,
         }
         if settings and current != settings:
             raise ConfigError(
                 "study, n_jobs, progress, tracking, launcher and paths must be the same for every job of a sweep"
             )
         settings = current
-        if isinstance(settings["n_jobs"], bool) or not isinstance(settings["n_jobs"], int) or settings["n_jobs"] == 0:
-            raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {settings['n_jobs']!r}")
         if not isinstance(settings["progress"], bool):
             raise ConfigError(f"progress must be true or false, got {settings['progress']!r}")
         resolved = OmegaConf.to_container(cfg)
@@ -173,6 +168,8 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
         raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
     check_launcher(settings["launcher"], settings["tracking_uri"])
+    if settings["launcher"]["name"] == "local":  # a Dask cluster runs one job per worker thread
+        settings["n_jobs"] = effective_n_jobs(settings["n_jobs"], settings["oversubscribe"])
     checked = Plan(list(trains.values()), list(evaluations.values()), settings, list(detections.values()), rows)
     if prepare:
         prepare_outputs(checked)

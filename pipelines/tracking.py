@@ -51,10 +51,14 @@ def flatten(config: Any, prefix: str = "") -> dict[str, str]:
 
 
 def check_store(uri: str, wait_s: float) -> None:
-    """ConfigError if a local SQLite store is read-only or stays locked by another process for ``wait_s`` s."""
+    """ConfigError if a local SQLite store is read-only, is not a database, or stays locked by another process
+    for ``wait_s`` s, or if a tracking server does not answer within ``wait_s`` s (at least 1 s)."""
+    if uri.startswith(("http://", "https://")):
+        _check_server(uri, max(wait_s, 1.0))
+        return
     folder = tracking_dir(uri)
     if folder is None or not uri.startswith("sqlite:///"):
-        return  # a server (or a file store) answers for itself
+        return  # a file store answers for itself
     db = Path(uri.removeprefix("sqlite:///"))
     if not db.exists():
         return  # created on first use, in a folder already checked writable
@@ -72,9 +76,36 @@ def check_store(uri: str, wait_s: float) -> None:
         finally:
             connection.close()
     except sqlite3.DatabaseError as err:  # locked (OperationalError), or not a database at all
+        if not _is_locked(err):
+            raise ConfigError(f"the tracking store {str(db)!r} is not a usable SQLite database ({err}); move it "
+                              "aside (MLflow makes a new one) or point tracking.uri at another file, e.g. "
+                              "tracking.uri=sqlite:////tmp/mlflow.db") from None  # fmt: skip
         raise ConfigError(f"the tracking store {str(db)!r} is unusable: {err} (waited {wait_s:g} s; "
                           "tracking.lock_timeout_s sets the wait). Another process holds it locked: stop it, "
                           "or use another store") from None  # fmt: skip
+
+
+#: MLflow's retries of a request to a tracking server that fails mid-sweep: 4, 1 s apart doubling (15 s in
+#: all) rather than its default 7 from 2 s (253 s). The environment variables, when set, win.
+SERVER_RETRIES = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "4", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1"}
+
+
+def _check_server(uri: str, timeout_s: float) -> None:
+    """ConfigError unless the MLflow server at ``uri`` answers its health check within ``timeout_s``."""
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout_s):
+            pass
+    except urllib.error.HTTPError:
+        return  # it answered (a proxy in front of it may refuse /health): the requests themselves will tell
+    except (OSError, ValueError) as err:
+        reason = getattr(err, "reason", err)
+        raise ConfigError(f"the tracking server {uri} does not answer ({reason}; waited up to {timeout_s:g} s, "
+                          "tracking.lock_timeout_s sets it). Start it (mlflow server --host 127.0.0.1 --port "
+                          "5000 --backend-store-uri sqlite:///mlruns/mlflow.db), fix tracking.uri, or use the "
+                          "local store: tracking=local") from None  # fmt: skip
 
 
 def _is_locked(err: Exception) -> bool:
@@ -115,6 +146,9 @@ class Tracker:
 
         folder = tracking_dir(uri)
         base = folder if folder is not None else lock_dir
+        if uri.startswith(("http://", "https://")):
+            for name, value in SERVER_RETRIES.items():
+                os.environ.setdefault(name, value)
         self.lock_dir = None if base is None else Path(base) / ".locks"
         # One process at a time creates the store and the experiment (a fresh SQLite file
         # migrated by two processes at once fails; the client migrates it when it is made).
@@ -194,9 +228,16 @@ class Tracker:
         """One child run for a job result, unless a finished run with its hash exists; return the run id."""
         with self._lock(f"run-{result['key']}"):
             existing = self.find(result["key"])
-            if existing is not None:
-                return existing
-            return self._retry(self._create_job_run, result, job_dir, parent_id, tags)
+            if existing is None:
+                existing = self._retry(self._create_job_run, result, job_dir, parent_id, tags)
+            self._delete_failed(result["key"])  # one record per job: the finished run replaces its failures
+            return existing
+
+    def _delete_failed(self, config_hash: str) -> None:
+        earlier = self._retry(self.client.search_runs, [self.experiment_id], max_results=100,
+                              filter_string=f"tags.config_hash = '{config_hash}' and attributes.status = 'FAILED'")  # fmt: skip
+        for old in earlier:
+            self._retry(self.client.delete_run, old.info.run_id)
 
     def log_failure(self, result: dict[str, Any], parent_id: str | None, tags: dict[str, str]) -> str:
         """A FAILED run for a job that raised (``result["error"]``); nothing is cached for it."""
@@ -208,10 +249,7 @@ class Tracker:
         if parent_id is not None:
             all_tags["mlflow.parentRunId"] = parent_id
         with self._lock(f"run-{result['key']}"):
-            earlier = self._retry(self.client.search_runs, [self.experiment_id], max_results=100,
-                                  filter_string=f"tags.config_hash = '{result['key']}' and attributes.status = 'FAILED'")  # fmt: skip
-            for old in earlier:  # keep one record of a job's failure: the latest
-                self._retry(self.client.delete_run, old.info.run_id)
+            self._delete_failed(result["key"])  # keep one record of a job's failure: the latest
             run = self._retry(self.client.create_run, self.experiment_id, run_name=result["label"], tags=all_tags)
             run_id = run.info.run_id
             params = [Param(k, v) for k, v in flatten(result.get("resolved") or result["config"]).items()]

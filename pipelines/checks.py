@@ -1,0 +1,146 @@
+"""Checks of a sweep as a whole, made before any of its combinations is expanded or composed.
+
+:func:`check_sweep` counts the sweep's combinations from the parsed overrides
+(``seed=range(10**9)`` is counted, not listed), refuses more than ``max_jobs`` of
+them, and checks on the first combination what every job shares: ``n_jobs``, the
+names that become folders, the tracking URI and every output location.
+:func:`effective_n_jobs` caps the workers at the core count.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+from pipelines.config import (
+    SCENARIOS,
+    ConfigError,
+    check_output_locations,
+    compose_config,
+    normalize_overrides,
+)
+
+
+def _parse(overrides: list[str]) -> list:
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        return OverridesParser.create().parse_overrides(normalize_overrides(overrides))
+    except Exception as err:  # noqa: BLE001 - Hydra's parse errors
+        text = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
+        foreign = [o for o in overrides if not o.isascii()]
+        if foreign:
+            key, _, value = foreign[0].partition("=")
+            raise ConfigError(f"cannot parse {foreign[0]!r}: a value with characters outside ASCII must be "
+                              f"quoted, e.g. {key}='{value}' (in the shell: \"{key}='{value}'\")") from None  # fmt: skip
+        raise ConfigError(f"cannot parse the overrides {overrides}: {text}") from None
+
+
+def _axis_size(override) -> int:
+    """How many values an override gives, without listing a range."""
+    from hydra.core.override_parser.types import ChoiceSweep, RangeSweep
+
+    if not override.is_sweep_override():
+        values = 1
+    else:
+        sweep = override.value()
+        if isinstance(sweep, RangeSweep):
+            start, stop, step = sweep.start, sweep.stop, sweep.step
+            if all(isinstance(v, int) for v in (start, stop, step)):
+                values = len(range(start, stop, step))
+            else:
+                values = max(0, math.ceil((stop - start) / step))
+        elif isinstance(sweep, ChoiceSweep):
+            values = len(sweep.list)
+        else:
+            raise ConfigError(f"{override.input_line!r}: only choice (a,b,c) and range(...) sweeps can be "
+                              "expanded; list the values, e.g. seed=0,1,2 or seed=range(3)")  # fmt: skip
+    if override.key_or_group == "scenario" and "all" in _values(override):
+        values += (len(SCENARIOS) - 1) * _values(override).count("all")
+    return values
+
+
+def _values(override) -> list[str]:
+    if not override.is_sweep_override():
+        return [override.get_value_element_as_str()]
+    from hydra.core.override_parser.types import ChoiceSweep
+
+    sweep = override.value()
+    return [str(v) for v in sweep.list] if isinstance(sweep, ChoiceSweep) else []
+
+
+def sweep_size(overrides: list[str]) -> tuple[int, list[tuple[str, int]]]:
+    """(number of combinations, [(override, values) of each one that does not give exactly one value]),
+    without expanding any."""
+    axes = [(text, _axis_size(o)) for text, o in zip(overrides, _parse(overrides), strict=True)]
+    return math.prod(n for _, n in axes), [(text, n) for text, n in axes if n != 1]
+
+
+def first_combination(overrides: list[str]) -> list[str] | None:
+    """The sweep's first combination as plain overrides (None for an empty sweep), listing no axis."""
+    combo = []
+    for override in _parse(overrides):
+        key = override.get_key_element()
+        if override.is_sweep_override():
+            value = next(iter(override.sweep_string_iterator()), None)
+            if value is None:
+                return None
+        else:
+            value = override.get_value_element_as_str()
+        if override.key_or_group == "scenario" and value == "all":
+            value = SCENARIOS[0]
+        combo.append(f"{key}={value}")
+    return combo
+
+
+def check_sweep(overrides: list[str]) -> list[str]:
+    """ConfigError for a sweep that is empty, too large or whose shared settings are bad, before anything is
+    expanded, composed beyond one combination, or created; return the first combination."""
+    size, axes = sweep_size(overrides)
+    if size == 0:
+        empty = [text for text, n in axes if n == 0]
+        raise ConfigError(f"the sweep is empty: {' '.join(empty)} gives no values, so there is no job to run; "
+                          "give every swept key at least one value, e.g. seed=range(3) or seed=0,1,2")  # fmt: skip
+    cfg = compose_config(first := first_combination(overrides))
+    limit = cfg.get("max_jobs")
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise ConfigError(f"max_jobs must be an integer >= 1, got {limit!r}")
+    if size > limit:
+        product = " x ".join(f"{n} from {text}" for text, n in axes)
+        raise ConfigError(f"the sweep has {size} combinations ({product}), more than max_jobs={limit}; "
+                          f"sweep fewer values, or raise the limit with max_jobs={size} if you mean it "
+                          "(every combination is composed and checked before any runs)")  # fmt: skip
+    check_n_jobs(cfg.n_jobs, cfg.get("oversubscribe", False))
+    check_output_locations(cfg)
+    return first
+
+
+def _cores() -> int:
+    from joblib import cpu_count
+
+    return cpu_count()
+
+
+def check_n_jobs(n_jobs: Any, oversubscribe: Any) -> None:
+    """ConfigError unless ``n_jobs`` is a non-zero integer that gives at least one worker, and
+    ``oversubscribe`` true or false."""
+    if not isinstance(oversubscribe, bool):
+        raise ConfigError(f"oversubscribe must be true or false, got {oversubscribe!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+        raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {n_jobs!r}")
+    cores = _cores()
+    if n_jobs < -cores:
+        raise ConfigError(f"n_jobs={n_jobs} leaves no worker on this {cores}-core machine (n_jobs=-k runs "
+                          f"cores + 1 - k workers); give an integer from -{cores} up, e.g. n_jobs=-1 for all "
+                          "cores")  # fmt: skip
+
+
+def effective_n_jobs(n_jobs: int, oversubscribe: bool) -> int:
+    """``n_jobs`` capped at the core count (unless ``oversubscribe``), with a note on stderr when capped."""
+    cores = _cores()
+    if n_jobs > cores and not oversubscribe:
+        print(f"note: n_jobs={n_jobs} capped at the {cores} cores of this machine (oversubscribe=true runs "
+              "more workers than cores)", file=sys.stderr)  # fmt: skip
+        return cores
+    return n_jobs
