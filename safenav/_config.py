@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import fields
 from typing import Any, TypeVar
+
+import numpy as np
 
 T = TypeVar("T")
 
@@ -23,9 +26,14 @@ def build(cls: type[T], values: dict[str, Any], what: str) -> T:
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, bool | np.bool_)
+
+
 def is_finite_number(value: Any) -> bool:
-    """True for an int or float that is finite: not NaN, not +-inf, not a bool, not a string."""
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    """True for a real number that is finite (an int or float, or a numpy scalar such as ``np.float32(1)``):
+    not NaN, not +-inf, not a bool, not a string."""
+    return isinstance(value, numbers.Real) and not _is_bool(value) and math.isfinite(value)
 
 
 def require_finite(name: str, value: Any) -> None:
@@ -35,6 +43,15 @@ def require_finite(name: str, value: Any) -> None:
 
 
 def require_int(name: str, value: Any, minimum: int) -> None:
-    """ValueError unless ``value`` is an integer (not a bool) >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    """ValueError unless ``value`` is an integer (an int or a numpy integer, not a bool) >= ``minimum``."""
+    if _is_bool(value) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def plain_numbers(obj: Any) -> None:
+    """Replace numpy scalars in the fields of the frozen dataclass ``obj`` by Python numbers (``.item()``),
+    so that a config built from numpy values compares, hashes and serialises like one built from Python's."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, np.generic):
+            object.__setattr__(obj, f.name, value.item())

@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safenav._config import build, is_finite_number, require_int
+from safenav._config import build, is_finite_number, plain_numbers, require_int
 from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
@@ -78,15 +78,26 @@ class EnsembleConfig:
     num_primitives: int = NUM_PRIMITIVES
 
     def __post_init__(self) -> None:
+        plain_numbers(self)
         for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
             require_int(name, getattr(self, name), 1)
         require_int("history_length", self.history_length, 0)
         if not (is_finite_number(self.keep_prob) and 0.0 < self.keep_prob <= 1.0):
             raise ValueError(f"keep_prob must lie in (0, 1] (1 = no dropout), got {self.keep_prob!r}")
-        sites = tuple(self.dropout_sites)
+        # One site alone may be given as a string ("output"), as a config override gives it.
+        sites = (self.dropout_sites,) if isinstance(self.dropout_sites, str) else self.dropout_sites
+        try:
+            sites = tuple(sites)
+        except TypeError:
+            raise ValueError(f"dropout_sites must be a list of sites from {list(DROPOUT_SITES)}, "
+                             f"got {self.dropout_sites!r}") from None  # fmt: skip
         unknown = [s for s in sites if s not in DROPOUT_SITES]
         if unknown:
-            raise ValueError(f"unknown dropout site(s) {unknown}; valid: {list(DROPOUT_SITES)}")
+            raise ValueError(f"unknown dropout site(s) {unknown}; valid: {list(DROPOUT_SITES)} (a list of them, "
+                             "e.g. dropout_sites=[input,output])")  # fmt: skip
+        repeated = sorted({s for s in sites if sites.count(s) > 1})
+        if repeated:
+            raise ValueError(f"dropout site(s) {repeated} given more than once in {list(sites)}; name each once")
         object.__setattr__(self, "dropout_sites", sites)
 
     @property
@@ -132,6 +143,12 @@ class LSTMEnsemble(nn.Module):
     """``num_members`` LSTMs with stacked weights (see the module docstring)."""
 
     def __init__(self, config: EnsembleConfig | None = None, *, generator: torch.Generator | None = None) -> None:
+        if config is not None and not isinstance(config, EnsembleConfig):
+            raise ValueError(f"config must be an EnsembleConfig or None, got {config!r}; e.g. "
+                             "LSTMEnsemble(EnsembleConfig(num_members=5))")  # fmt: skip
+        if generator is not None and not isinstance(generator, torch.Generator):
+            raise ValueError(f"generator must be a torch.Generator or None, got {generator!r}; e.g. "
+                             "generator=torch.Generator().manual_seed(1)")  # fmt: skip
         super().__init__()
         self.config = config = config or EnsembleConfig()
         m, h, d = config.num_members, config.hidden_size, config.input_size

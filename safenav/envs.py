@@ -18,6 +18,7 @@ from safenav.sim import (
     VECTOR_OPTION_KEYS,
     EnvConfig,
     Simulator,
+    check_start,
     sample_episode,
     validate_episode_options,
 )
@@ -81,7 +82,12 @@ class PedestrianAvoidanceEnv(gym.Env):
     Terminated on a collision (centre distance <= sum of radii) or on reaching the
     goal (within ``goal_tolerance``); truncated after ``time_limit_factor`` times
     the straight-line time to the goal. ``info`` says which: ``collision``,
-    ``goal_reached``, ``timeout``.
+    ``goal_reached``, ``timeout``. ``step`` after the end raises ``RuntimeError``
+    until ``reset`` (Gymnasium leaves it undefined; here it is an error).
+    ``reset(options=...)`` that would start the robot on the pedestrian or within
+    ``goal_tolerance`` of its goal raises ``ValueError``. Drawn episodes are not
+    checked: with the default configuration about 8 in 100,000 start within the sum
+    of the radii, and end in a collision at the first step.
 
     ## Arguments
     Every field of :class:`safenav.sim.EnvConfig` as a keyword, e.g.
@@ -103,23 +109,30 @@ class PedestrianAvoidanceEnv(gym.Env):
         self.observation_space = observation_space()
         self.sim = Simulator(self.config, 1)
         self._action = np.zeros(1, dtype=np.int64)
-        self._started = False
+        self._started = self._ended = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         checked = validate_episode_options(options)
-        self.sim.set_episode(0, sample_episode(self.np_random, self.config), checked)
+        episode = sample_episode(self.np_random, self.config)
+        if checked:
+            check_start({**episode, **checked}, checked, self.config.goal_tolerance)
+        self.sim.set_episode(0, episode, checked)
         self._started = True
+        self._ended = False
         return self.sim.observe()[0], self._info(False, False, False)
 
     def step(self, action):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() before step()")
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in [0, {NUM_PRIMITIVES}), got {action!r}")
         self._action[0] = action
         collision, goal, truncated = self.sim.step(self._action)
         c, g, t = bool(collision[0]), bool(goal[0]), bool(truncated[0])
+        self._ended = c or g or t
         reward = REWARD_COLLISION if c else (REWARD_GOAL if g else 0.0)
         return self.sim.observe()[0], reward, c or g, t, self._info(c, g, t)
 
@@ -152,7 +165,8 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
     ``info`` holds arrays over sub-environments: ``collision``, ``goal_reached``,
     ``timeout``, ``episode_step`` and, with ``include_state=True``, ``state``.
     ``reset(options=...)`` takes the single env's keys with values shaped
-    ``(2,)``/``()`` (all sub-environments) or ``(num_envs, 2)``/``(num_envs,)``.
+    ``(2,)``/``()`` (all sub-environments) or ``(num_envs, 2)``/``(num_envs,)``;
+    options that start a robot on its pedestrian or at its goal raise ``ValueError``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -204,6 +218,9 @@ class PedestrianAvoidanceVectorEnv(VectorEnv):
             if s is not None or not self._started:
                 self._rngs[i] = seeding.np_random(s)[0]
         episodes = [{**sample_episode(self._rngs[i], self.config), **per_env[i]} for i in range(self.num_envs)]
+        for episode, given in zip(episodes, per_env, strict=True):
+            if given:
+                check_start(episode, given, self.config.goal_tolerance)
         self.sim.set_episodes(list(range(self.num_envs)), episodes)
         self._needs_reset[:] = False
         self._started = True

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from safenav._config import is_finite_number
+from safenav._config import is_finite_number, plain_numbers, require_int
 from safenav.ensemble import sample_mean_and_variance
 from safenav.primitives import PRIMITIVE_ANGLES
 from safenav.sim import OBS_FIELDS
@@ -36,6 +36,7 @@ class CostWeights:
     lambda_goal: float = 2.0
 
     def __post_init__(self) -> None:
+        plain_numbers(self)
         for name in ("lambda_var", "lambda_coll", "lambda_goal"):
             value = getattr(self, name)
             if not is_finite_number(value):
@@ -51,8 +52,8 @@ class LinearSchedule:
     num_cycles: int = 40
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_cycles, bool) or not (isinstance(self.num_cycles, int) and self.num_cycles >= 1):
-            raise ValueError(f"schedule num_cycles must be an integer >= 1, got {self.num_cycles!r}")
+        plain_numbers(self)
+        require_int("schedule num_cycles", self.num_cycles, 1)
         for name in ("start", "end"):
             if not is_finite_number(getattr(self, name)):
                 raise ValueError(f"schedule {name} must be a finite number, got {getattr(self, name)!r}")
@@ -86,6 +87,15 @@ class UncertaintyCost:
     def __init__(
         self, sampler: Callable[[np.ndarray], torch.Tensor], weights: CostWeights, robot_speed: float, dt: float
     ):
+        if not callable(sampler):
+            raise ValueError(f"sampler must be a callable obs -> samples, got {sampler!r}")
+        if not isinstance(weights, CostWeights):
+            raise ValueError(f"weights must be a CostWeights, got {weights!r}; e.g. CostWeights(lambda_var=200.0)")
+        for name, value in (("robot_speed", robot_speed), ("dt", dt)):
+            # Either at 0 or NaN, the time to the goal is NaN or infinite for every primitive, and the
+            # MPC would pick action 0 whatever the model says.
+            if not (is_finite_number(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         self.sampler = sampler
         self.weights = weights
         self.robot_speed = robot_speed

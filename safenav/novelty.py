@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorObservationWrapper
 
-from safenav._config import build, is_finite_number
+from safenav._config import build, is_finite_number, plain_numbers
 from safenav.sim import OBS_FIELDS
 
 __all__ = [
@@ -69,6 +69,7 @@ class ObservationCorruption:
     mask_value: float = 0.0
 
     def __post_init__(self) -> None:
+        plain_numbers(self)
         for name in ("position_noise_std", "velocity_noise_std"):
             value = getattr(self, name)
             if not (is_finite_number(value) and value >= 0):

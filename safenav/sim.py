@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from safenav import state as S
-from safenav._config import build, is_finite_number
+from safenav._config import build, is_finite_number, plain_numbers
 from safenav.pedestrians import PedestrianPolicy, make_pedestrian_policy
 from safenav.primitives import NUM_PRIMITIVES, PRIMITIVE_COS, PRIMITIVE_SIN
 from safenav.state import BatchState
@@ -44,6 +44,7 @@ __all__ = [
     "VECTOR_OPTION_KEYS",
     "EnvConfig",
     "Simulator",
+    "check_start",
     "sample_episode",
     "validate_episode_options",
 ]
@@ -60,9 +61,16 @@ OBS_DIM = 7
 _OBS_X = (0, 2, 5)
 
 
+#: The largest magnitude of a length, speed or time (m, m/s, s) the environment takes: beyond it the float32
+#: observation loses the centimetre, and beyond 3.4e38 it is infinite.
+MAX_MAGNITUDE = 1e6
+
+
 def _positive(name: str, value: float) -> None:
     if not (is_finite_number(value) and value > 0):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    if value > MAX_MAGNITUDE:
+        raise ValueError(f"{name}={value!r} is too large: at most {MAX_MAGNITUDE:g} (float32 observations)")
 
 
 def _range(name: str, value: tuple[float, float], lo: float, hi: float, unit: str) -> None:
@@ -110,13 +118,14 @@ class EnvConfig:
     timing_jitter: tuple[float, float] = (0.8, 1.25)
 
     def __post_init__(self) -> None:
+        plain_numbers(self)
         for name in ("robot_radius", "robot_speed", "pedestrian_radius", "pedestrian_speed", "dt",
                      "goal_tolerance", "time_limit_factor"):  # fmt: skip
             _positive(name, getattr(self, name))
-        _range("goal_distance", self.goal_distance, 1e-9, math.inf, "m")
+        _range("goal_distance", self.goal_distance, 1e-9, MAX_MAGNITUDE, "m")
         _range("crossing_fraction", self.crossing_fraction, 0.0, 1.0, "")
         _range("crossing_angle", self.crossing_angle, 0.0, math.pi, "rad")
-        _range("timing_jitter", self.timing_jitter, 1e-9, math.inf, "")
+        _range("timing_jitter", self.timing_jitter, 1e-9, MAX_MAGNITUDE, "")
         if not isinstance(self.pedestrian_kwargs, dict):
             raise ValueError(f"pedestrian_kwargs must be a dict, got {self.pedestrian_kwargs!r}")
         # Builds (and so validates) the policy now, before any episode runs.
@@ -200,12 +209,38 @@ def validate_episode_options(options: Any) -> dict[str, Any]:
             raise ValueError(f"reset option {key!r} must have shape {shape}, got {arr.shape} ({value!r})")
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"reset option {key!r} must be finite, got {value!r}")
+        if np.any(np.abs(arr) > MAX_MAGNITUDE):
+            raise ValueError(f"reset option {key!r} must lie within +-{MAX_MAGNITUDE:g} (m, m/s or rad; the "
+                             f"float32 observation would lose precision or overflow), got {value!r}")  # fmt: skip
         if key in ("robot_radius", "pedestrian_radius", "pedestrian_speed") and not arr > 0:
             raise ValueError(f"reset option {key!r} must be > 0, got {value!r}")
         out[key] = arr if shape else float(arr)
     if ("robot_goal" in out or "robot_position" in out) and "robot_heading" not in out:
         out["_heading_to_goal"] = True  # the robot faces its (new) goal
     return out
+
+
+def check_start(episode: dict[str, Any], given: Any, goal_tolerance: float) -> None:
+    """ValueError if the reset options ``given`` (their keys) start ``episode`` in a collision or at the goal.
+
+    Only what the options placed is checked: a drawn episode is left as it is drawn.
+    """
+    rp, pp, goal = (np.asarray(episode[k], dtype=np.float64) for k in ("robot_position", "pedestrian_position",
+                                                                        "robot_goal"))  # fmt: skip
+    rr, pr = float(episode["robot_radius"]), float(episode["pedestrian_radius"])
+    if set(given) & {"robot_position", "pedestrian_position", "robot_radius", "pedestrian_radius"}:
+        gap = math.hypot(*(pp - rp))
+        if gap <= rr + pr:
+            raise ValueError(f"reset options start the robot (at {rp.tolist()}, radius {rr:g}) on the pedestrian "
+                             f"(at {pp.tolist()}, radius {pr:g}): the centres are {gap:.3g} m apart, within the "
+                             f"sum of the radii {rr + pr:g} m, so the episode would begin in a collision; place "
+                             "them further apart")  # fmt: skip
+    if set(given) & {"robot_position", "robot_goal"}:
+        gap = math.hypot(*(goal - rp))
+        if gap <= goal_tolerance:
+            raise ValueError(f"reset options start the robot at {rp.tolist()}, {gap:.3g} m from its goal "
+                             f"{goal.tolist()}, within goal_tolerance={goal_tolerance:g} m, so the episode would "
+                             "end before it begins; place the goal further away")  # fmt: skip
 
 
 # The state rows that an episode sets, in the order _episode_row returns them.

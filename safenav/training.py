@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from safenav._config import is_finite_number, require_finite, require_int
+from safenav._config import is_finite_number, plain_numbers, require_finite, require_int
 from safenav.agent import EnsembleAgent
 from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
 from safenav.envs import PedestrianAvoidanceVectorEnv
@@ -71,6 +71,7 @@ class TrainConfig:
     max_loss: float | None = 10.0
 
     def __post_init__(self) -> None:
+        plain_numbers(self)
         for name in ("num_cycles", "episodes_per_cycle", "train_steps_per_cycle", "batch_size", "label_horizon"):
             require_int(name, getattr(self, name), 1)
         if self.label not in LABELS:
