@@ -19,7 +19,14 @@ import os
 import sys
 from pathlib import Path
 
-from pipelines.config import ConfigError, check_name, check_results_location, check_tracking_uri, compose_config
+from pipelines.config import (
+    ConfigError,
+    check_name,
+    check_results_location,
+    check_tracking_uri,
+    compose_config,
+    lock_timeout,
+)
 from pipelines.tracking import check_store
 
 EXIT_BAD_INPUT = 2
@@ -132,13 +139,11 @@ def main(argv: list[str] | None = None) -> int:
         cfg = compose_config(args)
         out = check_results_location(cfg)  # the study's name, and its folder, before anything is read or made
         uri = check_tracking_uri(cfg)
-        wait = cfg.tracking.get("lock_timeout_s", 30)
-        if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
-            raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+        wait = lock_timeout(cfg)
         if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
             raise ConfigError(f"there is no tracking store at {uri} (MLflow would make an empty one); run a sweep "
                               f"first, or point tracking.uri at its store")  # fmt: skip
-        check_store(uri, float(wait))
+        check_store(uri, wait)
         runs = load_runs(uri, check_name(cfg.tracking.experiment, "tracking.experiment"))
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -18,6 +18,7 @@ from pipelines.config import (
     ConfigError,
     check_output_locations,
     compose_config,
+    lock_timeout,
     normalize_overrides,
 )
 
@@ -113,6 +114,9 @@ def check_sweep(overrides: list[str]) -> list[str]:
                           "(every combination is composed and checked before any runs)")  # fmt: skip
     check_n_jobs(cfg.n_jobs, cfg.get("oversubscribe", False))
     check_output_locations(cfg)
+    from pipelines.tracking import check_store
+
+    check_store(str(cfg.tracking.uri), lock_timeout(cfg))  # a store that exists, or a server: creates nothing
     return first
 
 

@@ -191,7 +191,9 @@ def check_targets(node: Any, path: str = "") -> None:
 
 def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
     text = str(err).strip().splitlines()[0].rstrip(".") if str(err).strip() else type(err).__name__
-    several = re.match(r"Ambiguous value for argument '(.+)'$", text)
+    several = re.match(r"Ambiguous value for argument '(.+)'$", text) or re.match(
+        r"Sweep parameters '(.+)' requires --multirun$", text
+    )
     if several:
         return (f"{several.group(1)!r} gives several values, but a stage (train, evaluate, aggregate, ...) takes "
                 "one value per key; the sweep takes many: python -m pipelines.sweep " + several.group(1) +
@@ -349,9 +351,10 @@ def task_of(cfg: DictConfig) -> str:
     return str(task)
 
 
-#: Names that become paths (study, experiment): MLflow's length limit and one safe charset, no separators.
+#: Names that become folders (study, experiment): one safe charset, no separators, not starting with '.'.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
-NAME_LIMIT = 500
+#: Their length limit: a folder name's on ext4, XFS and most file systems (MLflow's own limit, 500, is larger).
+NAME_LIMIT = 255
 #: The largest ``seed``: the evaluation seeds torch with 1_000_000 + seed (plus an episode index for the
 #: figures), and ``torch.Generator.manual_seed`` takes at most 2**64 - 1; this bound leaves room for both.
 MAX_SEED = 2**63 - 1
@@ -362,7 +365,7 @@ def check_name(value: Any, what: str) -> str:
     name = str(value)
     if len(name) > NAME_LIMIT:
         raise ConfigError(f"{what} is {len(name)} characters long ({name[:40]!r}...); a name that becomes a folder "
-                          f"and an MLflow experiment has at most {NAME_LIMIT}")  # fmt: skip
+                          f"has at most {NAME_LIMIT}")  # fmt: skip
     if not NAME_PATTERN.fullmatch(name):
         raise ConfigError(f"{what}={name!r} cannot name a folder: use only letters, digits, '.', '_' and '-', not "
                           "starting with '.' (no '/', no '..', no spaces), e.g. study=my_study-2")  # fmt: skip
@@ -375,14 +378,16 @@ def check_output_location(path: Path, what: str, allow_external: bool = False) -
 
     Creates nothing: run it for every output location before :func:`check_writable`.
     """
-    resolved = Path(path).expanduser().resolve()
-    for part in (resolved, *resolved.parents):
-        if part.exists():
-            if not part.is_dir():
-                where = "" if part == resolved else f" (its part {str(part)!r} is a file)"
-                raise ConfigError(f"the {what} location {str(path)!r} is not a folder{where}; point it at a "
-                                  "folder, or at a path that does not exist yet")  # fmt: skip
-            break
+    try:
+        resolved = Path(path).expanduser().resolve()
+        found = next(part for part in (resolved, *resolved.parents) if part.exists())
+    except OSError as err:  # a part longer than the file system takes, say
+        raise ConfigError(f"the {what} location {str(path)[:200]!r} cannot be a folder ({err.strerror}); "
+                          "point it elsewhere") from None  # fmt: skip
+    if not found.is_dir():  # the nearest existing part: where the folders would be made
+        where = "" if found == resolved else f" (its part {str(found)!r} is a file)"
+        raise ConfigError(f"the {what} location {str(path)!r} is not a folder{where}; point it at a folder, or "
+                          "at a path that does not exist yet")  # fmt: skip
     if allow_external:
         return
     allowed = (ROOT.resolve(), Path(tempfile.gettempdir()).resolve())
@@ -406,6 +411,7 @@ def check_output_locations(cfg: DictConfig) -> None:
     (study, experiment), the tracking URI, and :func:`check_output_location` for the cache, the tracking
     folder, the experiment's artifact folder and the study's results folder."""
     allow = allows_external(cfg)
+    check_name(cfg.study, "study")
     experiment = check_name(cfg.tracking.experiment, "tracking.experiment")
     uri = check_tracking_uri(cfg)
     check_output_location(Path(str(cfg.paths.cache)), "cache", allow)
@@ -454,6 +460,14 @@ def check_tracking_uri(cfg: DictConfig) -> str:
         raise ConfigError(f"tracking.uri={uri!r}{source} names a file on another host; use file:///abs/folder "
                           "or an MLflow server, http://HOST:PORT")  # fmt: skip
     return uri
+
+
+def lock_timeout(cfg: DictConfig) -> float:
+    """``tracking.lock_timeout_s`` of ``cfg`` in seconds; ConfigError unless a number >= 0."""
+    wait = cfg.tracking.get("lock_timeout_s", 30)
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
+        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    return float(wait)
 
 
 def check_writable(path: Path, what: str) -> None:

@@ -17,6 +17,7 @@ from pipelines.config import (
     check_output_locations,
     check_writable,
     compose_config,
+    lock_timeout,
     tracking_dir,
 )
 from pipelines.jobs import collect_spec, evaluate_spec, execute_reporting, resample_spec, train_spec
@@ -40,16 +41,13 @@ def _specs(kind: str, overrides: list[str]):
     else:
         raise ValueError(f"unknown stage {kind!r}")
     check_output_locations(cfg)  # all of them before check_writable creates a folder
+    from pipelines.tracking import check_store
+
+    check_store(str(cfg.tracking.uri), lock_timeout(cfg))  # an existing store, or a server: creates nothing
     check_writable(cache, "cache")
     folder = tracking_dir(str(cfg.tracking.uri))
     if folder is not None:
         check_writable(folder, "tracking")
-    from pipelines.tracking import check_store
-
-    wait = cfg.tracking.get("lock_timeout_s", 30)
-    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
-        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
-    check_store(str(cfg.tracking.uri), float(wait))
     return cfg, specs
 
 

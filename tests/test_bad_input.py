@@ -1,11 +1,17 @@
 """Malformed input at every entry point: a clear error naming the bad value, and nothing written.
 
-One table, four kinds of entry point:
+One table, five kinds of entry point:
 
 - ``sweep``: overrides of ``python -m pipelines.sweep`` (exit code 2 and one ``error:`` paragraph);
 - ``reproduce``: arguments of ``python -m pipelines.reproduce`` (exit code 2);
+- ``stage``: ``python -m pipelines.<stage>`` (train, evaluate, aggregate) with its overrides (exit code 2);
 - ``env``: the environments' constructors, ``reset(options=...)`` and ``step``;
 - ``library``: the library's config dataclasses and training calls.
+
+The sweep and reproduce cases are grouped by class of input (the classes of issue 18 among them):
+unknown choices and keys, wrong types and ranges, names and paths that would write outside
+(path safety), plans too large to expand (plan size), inputs that would fail late (early
+checks), stores and URIs named wrongly (misleading errors), and keys nothing reads.
 
 Every case runs with the working directory in an empty temp folder, its stores
 (cache, tracking, artifacts, --out) pointed there, and checks afterwards that the
@@ -15,6 +21,7 @@ appeared outside the project.
 
 import re
 import shutil
+import socket
 import tempfile
 import uuid
 from pathlib import Path
@@ -23,11 +30,11 @@ import numpy as np
 import pytest
 import torch
 
-from pipelines import reproduce, sweep
+from pipelines import aggregate, reproduce, stage, sweep
 from pipelines.config import ROOT, ConfigError, check_output_location, check_output_locations, compose_config
 from safenav.ensemble import EnsembleConfig, LSTMEnsemble
 from safenav.envs import PedestrianAvoidanceEnv, PedestrianAvoidanceVectorEnv
-from safenav.mpc import CostWeights, LinearSchedule
+from safenav.mpc import CostWeights, LinearSchedule, UncertaintyCost
 from safenav.novelty import ObservationCorruption
 from safenav.sim import EnvConfig
 from safenav.training import ExperienceSet, TrainConfig, train_members
@@ -59,8 +66,24 @@ def _train_on_nothing() -> None:
                   np.random.default_rng(0), torch.Generator())  # fmt: skip
 
 
+def _ended_episode_step() -> None:
+    env = PedestrianAvoidanceEnv(pedestrian="static")
+    env.reset(options={"robot_position": [0, 0], "robot_goal": [0.25, 0], "pedestrian_position": [0, 30],
+                       "pedestrian_goal": [0, 30]})  # fmt: skip
+    assert env.step(5)[2]  # at the goal after one step
+    env.step(5)
+
+
+def _cost(**kwargs) -> UncertaintyCost:
+    args = {"sampler": lambda obs: obs, "weights": CostWeights(1.0), "robot_speed": 1.0, "dt": 0.1, **kwargs}
+    return UncertaintyCost(**args)
+
+
 def case(kind: str, payload, pattern: str, label: str):
     return pytest.param(kind, payload, pattern, id=f"{kind}:{label}")
+
+
+LONG = "a" * 256  # one more than a folder name may have
 
 
 # sweep/reproduce payloads are argument lists; "{tmp}" and "{outside}" are filled in per test.
@@ -108,6 +131,77 @@ CASES = [
     case("sweep", ["launcher=dask", "launcher.address=tcp://10.1.2.3:8786"], r"the Dask scheduler tcp://10\.1\.2\.3:8786 is on another host, but the tracking store 'sqlite:///.*' is a local file", "remote-dask-with-sqlite"),
     case("sweep", ["launcher=slurm"], r"Could not find 'launcher/slurm'\. Valid options for 'launcher': dask, local", "unknown-launcher"),
     case("sweep", ["+env._target_=os.system"], r"env\._target_='os\.system' names a callable outside the project; a _target_ must start with 'safenav\.' or 'pipelines\.'", "foreign-target"),
+    # --- sweep: path safety (names that become folders; every folder's resolved location)
+    case("sweep", ["study=../../../../var/tmp/x"], r"study='\.\./\.\./\.\./\.\./var/tmp/x' cannot name a folder: use only letters, digits, '\.', '_' and '-', not starting with '\.'", "study-climbs-out"),
+    case("sweep", ["study=a/b"], r"study='a/b' cannot name a folder", "study-with-a-separator"),
+    case("sweep", ["study=.."], r"study='\.\.' cannot name a folder", "study-dot-dot"),
+    case("sweep", ["study=.hidden"], r"study='\.hidden' cannot name a folder", "study-hidden"),
+    case("sweep", ["study=my study"], r"study='my study' cannot name a folder", "study-with-a-space"),
+    case("sweep", [f"study={LONG}"], r"study is 256 characters long \('a+'\.\.\.\); a name that becomes a folder has at most 255", "study-too-long"),
+    case("sweep", ["tracking.experiment=../x"], r"tracking\.experiment='\.\./x' cannot name a folder", "experiment-climbs-out"),
+    case("sweep", ["tracking.uri=file://{outside}/mlruns"], r"the tracking location '{outside}/mlruns' " + OUTSIDE_HINT, "file-uri-keeps-its-slash"),
+    case("sweep", ["paths.results={outside}/results"], r"the results location '{outside}/results' " + OUTSIDE_HINT, "results-outside"),
+    case("sweep", ["paths.cache={climb_out}/cache"], r"the cache location '.*/\.\./.*' \(resolved: '{outside}/cache'\) lies outside the project", "cache-climbs-out"),
+    case("sweep", ["tracking.artifact_root=relative/artifacts"], r"tracking\.artifact_root='relative/artifacts' is a relative path; .*give an absolute one", "relative-artifact-root"),
+    case("sweep", ["paths.cache={root}/README.md"], r"the cache location '.*README\.md' is not a folder; point it at a folder", "cache-is-a-file"),
+    case("sweep", ["paths.cache={root}/README.md/cache"], r"the cache location '.*README\.md/cache' is not a folder \(its part '.*README\.md' is a file\)", "cache-inside-a-file"),
+    case("sweep", ["tracking.artifact_root={root}/README.md/art"], r"the MLflow artifact location .* is not a folder \(its part .*README\.md' is a file\)", "artifacts-inside-a-file"),
+    # --- sweep: plan size (counted before anything is expanded) and workers
+    case("sweep", ["seed=range(1000000000)"], r"the sweep has 1000000000 combinations \(1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000; .*max_jobs=1000000000", "a-billion-seeds"),
+    case("sweep", ["model=aware,unaware", "seed=range(1500)"], r"the sweep has 3000 combinations \(2 from model=aware,unaware x 1500 from seed=range\(1500\)\), more than max_jobs=2000", "product-above-the-limit"),
+    case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=9"], r"the sweep has 10 combinations \(5 from \+scenario=all x 2 from seed=range\(2\)\), more than max_jobs=9", "scenario-all-counts-five"),
+    case("sweep", ["max_jobs=0"], r"max_jobs must be an integer >= 1, got 0", "max-jobs-zero"),
+    case("sweep", ["max_jobs=many"], r"max_jobs must be an integer >= 1, got 'many'", "max-jobs-not-a-number"),
+    case("sweep", ["n_jobs=-100"], r"n_jobs=-100 leaves no worker on this \d+-core machine .*e\.g\. n_jobs=-1", "n_jobs-far-below-the-cores"),
+    case("sweep", ["n_jobs={below_cores}"], r"n_jobs=-\d+ leaves no worker on this \d+-core machine", "n_jobs-one-below-the-cores"),
+    case("sweep", ["n_jobs=0"], r"n_jobs must be a non-zero integer \(-1: all cores\), got 0", "n_jobs-zero"),
+    case("sweep", ["oversubscribe=maybe"], r"oversubscribe must be true or false, got 'maybe'", "oversubscribe-not-a-bool"),
+    case("sweep", ["seed=glob(*)"], r"'seed=glob\(\*\)': only choice \(a,b,c\) and range\(\.\.\.\) sweeps can be expanded", "glob-sweep"),
+    case("sweep", ["seed=interval(0,1)"], r"'seed=interval\(0,1\)': only choice", "interval-sweep"),
+    case("sweep", ["seed=range(3)", "model=range(0)"], r"the sweep is empty: model=range\(0\) gives no values", "empty-axis-beside-a-full-one"),
+    # --- sweep: checks that would fail late
+    case("sweep", ["seed=18446744073709551616"], r"seed=18446744073709551616 is too large: at most 9223372036854775807", "seed-above-2-64"),
+    case("sweep", ["seed=9223372036854775808"], r"seed=9223372036854775808 is too large: at most 9223372036854775807 \(2\*\*63 - 1", "seed-2-63"),
+    case("sweep", ["seed=0,9223372036854775808"], r"seed=9223372036854775808 is too large", "second-seed-too-large"),
+    case("sweep", ["task=novelty_1d", "seed=18446744073709551616"], r"seed=18446744073709551616 is too large", "novelty-seed-too-large"),
+    # --- sweep: errors that named the wrong cause
+    case("sweep", ["tracking.uri=garbage"], r"tracking\.uri='garbage' is not a tracking URI this pipeline uses; valid forms: sqlite:////abs/path/mlflow\.db .*http://HOST:PORT", "garbage-uri"),
+    case("sweep", ["tracking.uri=ftp://example/x"], r"tracking\.uri='ftp://example/x' is not a tracking URI", "ftp-uri"),
+    case("sweep", ["tracking.uri=sqlite://"], r"tracking\.uri='sqlite://' is not a tracking URI", "sqlite-without-a-path"),
+    case("sweep", ["tracking.uri=file://otherhost/x"], r"tracking\.uri='file://otherhost/x' names a file on another host", "file-uri-on-another-host"),
+    case("sweep", ["tracking=server", "tracking.uri=http://127.0.0.1:{port}", "tracking.lock_timeout_s=1"], r"the tracking server http://127\.0\.0\.1:\d+ does not answer \(.*; waited up to 1 s, tracking\.lock_timeout_s sets it\)\. Start it", "dead-server"),
+    case("sweep", ["model.ensemble.dropout_sites=outptu"], r"unknown dropout site\(s\) \['outptu'\]; valid: \['input', 'recurrent', 'output'\] \(a list of them", "dropout-site-as-a-misspelt-string"),
+    case("sweep", ["model.ensemble.dropout_sites=[output,output]"], r"dropout site\(s\) \['output'\] given more than once", "dropout-site-twice"),
+    case("sweep", ["study=café"], r"cannot parse 'study=café': a value with characters outside ASCII must be quoted, e\.g\. study='café'", "non-ascii-unquoted"),
+    case("sweep", ["study=x", "model=unaware,aware", "study=naïve"], r"cannot parse 'study=naïve': .*must be quoted", "non-ascii-among-others"),
+    case("sweep", ["study='café'"], r"study='café' cannot name a folder", "non-ascii-quoted-is-no-folder-name"),
+    # --- sweep: keys nothing reads
+    case("sweep", ["+budget.eval_episode=100"], r"'\+budget\.eval_episode=100' adds the key 'budget\.eval_episode', which nothing reads \(a misspelt key\?\); keys that exist in 'budget': episodes_per_cycle, eval_episodes", "plus-typo-in-a-group"),
+    case("sweep", ["+foo=bar"], r"'\+foo=bar' adds the key 'foo', which nothing reads.*keys that exist in the config: budget, env", "plus-typo-top-level"),
+    case("sweep", ["++budget.eval_episode=100"], r"'\+\+budget\.eval_episode=100' adds the key 'budget\.eval_episode', which nothing reads", "plus-plus-typo"),
+    case("sweep", ["+tracking.lock_timeout=5"], r"adds the key 'tracking\.lock_timeout', which nothing reads.*lock_timeout_s", "plus-typo-in-tracking"),
+    case("sweep", ["+model.ensemble.dropout=0.5"], r"adds the key 'model\.ensemble\.dropout', which nothing reads.*keep_prob", "plus-typo-in-the-ensemble"),
+    # --- reproduce
+    case("reproduce", ["--seeds", "1000000000"], r"^error: the sweep has 10000000000 combinations \(2 from model=aware,unaware x 5 from \+scenario=all x 1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000", "a-billion-seeds"),
+    case("reproduce", ["max_jobs=3"], r"^error: the sweep has \d+ combinations .* more than max_jobs=3", "max-jobs-below-a-study"),
+    case("reproduce", ["--n-jobs", "-100"], r"^error: n_jobs=-100 leaves no worker", "n_jobs-far-below-the-cores"),
+    case("reproduce", ["--out", "{root}/README.md"], r"^error: the --out location '.*README\.md' is not a folder", "out-is-a-file"),
+    case("reproduce", ["--out", "{root}/README.md/results"], r"^error: the --out location .* \(its part '.*README\.md' is a file\)", "out-inside-a-file"),
+    case("reproduce", ["study=../x"], r"^error: study='\.\./x' cannot name a folder", "study-climbs-out"),
+    case("reproduce", ["+foo=bar"], r"^error: '\+foo=bar' adds the key 'foo', which nothing reads", "plus-typo"),
+    case("reproduce", ["seed=18446744073709551616"], r"^error: seed=18446744073709551616 is too large", "seed-above-2-64"),
+    # --- stages
+    case("stage", ("aggregate", ["study=a,b"]), r"^error: 'study=a,b' gives several values, but a stage \(train, evaluate, aggregate, \.\.\.\) takes one value per key; the sweep takes many: python -m pipelines\.sweep study=a,b", "aggregate-several-studies"),
+    case("stage", ("evaluate", ["scenario=train", "seed=0,1"]), r"^error: 'seed=0,1' gives several values, but a stage", "evaluate-several-seeds"),
+    case("stage", ("train", ["seed=range(3)"]), r"^error: 'seed=range\(3\)' gives several values", "train-a-range"),
+    case("stage", ("aggregate", ["tracking.uri=garbage"]), r"^error: tracking\.uri='garbage' is not a tracking URI", "aggregate-garbage-uri"),
+    case("stage", ("aggregate", ["study=../../x"]), r"^error: study='\.\./\.\./x' cannot name a folder", "aggregate-study-climbs-out"),
+    case("stage", ("aggregate", ["paths.results={outside}"]), r"^error: the results location '{outside}' " + OUTSIDE_HINT, "aggregate-results-outside"),
+    case("stage", ("aggregate", ["study=x"]), r"^error: there is no tracking store at sqlite:///.*mlflow\.db \(MLflow would make an empty one\); run a sweep first", "aggregate-without-a-store"),
+    case("stage", ("train", ["+budget.num_cycle=3"]), r"^error: '\+budget\.num_cycle=3' adds the key 'budget\.num_cycle', which nothing reads", "train-plus-typo"),
+    case("stage", ("evaluate", ["scenario=train", "study=../x"]), r"^error: study='\.\./x' cannot name a folder", "evaluate-study-climbs-out"),
+    case("stage", ("train", ["seed=18446744073709551616"]), r"^error: seed=18446744073709551616 is too large", "train-seed-above-2-64"),
+    case("stage", ("train", ["tracking.artifact_root=rel"]), r"^error: tracking\.artifact_root='rel' is a relative path", "train-relative-artifact-root"),
     # --- reproduce
     case("reproduce", ["--budget", "huge"], r"^error: unknown budget 'huge'; valid: " + BUDGETS, "unknown-budget"),
     case("reproduce", ["--seeds", "1"], r"^error: --seeds must be at least 2 .*got 1$", "one-seed"),
@@ -146,7 +240,45 @@ CASES = [
     case("env", lambda: PedestrianAvoidanceEnv(dt=NAN), r"dt must be a finite number > 0, got nan", "constructor-dt-nan"),
     case("env", lambda: PedestrianAvoidanceVectorEnv(2, speed=1.0),
          r"unknown environment argument\(s\) \['speed'\]; valid: \['crossing_angle', .*'robot_speed'", "constructor-unknown-argument"),
+    case("env", lambda: _step(PedestrianAvoidanceEnv(), True), r"action must be an integer in \[0, 11\), got True", "action-true"),
+    case("env", lambda: _step(PedestrianAvoidanceEnv(), np.True_), r"action must be an integer in \[0, 11\), got (np\.)?True_?", "action-numpy-true"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_position": (1e39, 0.0)}),
+         r"reset option 'robot_position' must lie within \+-1e\+06 .*got \(1e\+39, 0\.0\)", "position-1e39"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"pedestrian_velocity": (0.0, -2e6)}),
+         r"reset option 'pedestrian_velocity' must lie within \+-1e\+06", "velocity-too-large"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"pedestrian_speed": 1e39}),
+         r"reset option 'pedestrian_speed' must lie within \+-1e\+06", "speed-too-large"),
+    case("env", lambda: PedestrianAvoidanceVectorEnv(2).reset(options={"robot_goal": [[5.0, 0.0], [3e38, 0.0]]}),
+         r"reset option 'robot_goal' must lie within \+-1e\+06", "vector-goal-too-large"),
+    case("env", lambda: PedestrianAvoidanceEnv(robot_speed=1e39), r"robot_speed=1e\+39 is too large: at most 1e\+06", "constructor-speed-too-large"),
+    case("env", lambda: PedestrianAvoidanceEnv(goal_distance=(1.0, 1e39)), r"goal_distance must be a \(low, high\) pair with 1e-09 <= low <= high <= 1000000\.0 m", "constructor-goal-distance-too-large"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_position": (0.0, 0.0), "pedestrian_position": (0.3, 0.0)}),
+         r"reset options start the robot \(at \[0\.0, 0\.0\], radius 0\.5\) on the pedestrian \(at \[0\.3, 0\.0\], radius 0\.5\): the centres are 0\.3 m apart", "start-overlapping"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_radius": 50.0}),
+         r"reset options start the robot \(at \[0\.0, 0\.0\], radius 50\) on the pedestrian", "radius-overlapping"),
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_position": (1.0, 1.0), "robot_goal": (1.1, 1.0)}),
+         r"reset options start the robot at \[1\.0, 1\.0\], 0\.1 m from its goal \[1\.1, 1\.0\], within goal_tolerance=0\.2 m", "start-at-the-goal"),
+    case("env", lambda: PedestrianAvoidanceVectorEnv(2).reset(options={"robot_goal": [[5.0, 0.0], [0.0, 0.1]]}),
+         r"reset options start the robot at \[0\.0, 0\.0\], 0\.1 m from its goal \[0\.0, 0\.1\]", "vector-start-at-the-goal"),
+    case("env", lambda: PedestrianAvoidanceVectorEnv(2).reset(options={"pedestrian_position": [0.5, 0.5]}),
+         r"reset options start the robot .* on the pedestrian \(at \[0\.5, 0\.5\]", "vector-start-overlapping"),
     # --- library
+    case("library", lambda: _cost(robot_speed=NAN), r"robot_speed must be a finite number > 0, got nan", "cost-speed-nan"),
+    case("library", lambda: _cost(dt=0), r"dt must be a finite number > 0, got 0", "cost-dt-0"),
+    case("library", lambda: _cost(dt=-0.1), r"dt must be a finite number > 0, got -0\.1", "cost-dt-negative"),
+    case("library", lambda: _cost(robot_speed=True), r"robot_speed must be a finite number > 0, got True", "cost-speed-bool"),
+    case("library", lambda: _cost(weights=(1.0, 25.0, 2.0)), r"weights must be a CostWeights, got \(1\.0, 25\.0, 2\.0\); e\.g\. CostWeights", "cost-weights-a-tuple"),
+    case("library", lambda: _cost(sampler=None), r"sampler must be a callable obs -> samples, got None", "cost-no-sampler"),
+    case("library", lambda: EnsembleConfig(dropout_sites=("output", "output")), r"dropout site\(s\) \['output'\] given more than once in \['output', 'output'\]", "dropout-site-twice"),
+    case("library", lambda: EnsembleConfig(dropout_sites="outptu"), r"unknown dropout site\(s\) \['outptu'\]", "dropout-site-misspelt-string"),
+    case("library", lambda: EnsembleConfig(dropout_sites=3), r"dropout_sites must be a list of sites from \['input', 'recurrent', 'output'\], got 3", "dropout-sites-a-number"),
+    case("library", lambda: LSTMEnsemble("x"), r"config must be an EnsembleConfig or None, got 'x'; e\.g\. LSTMEnsemble\(EnsembleConfig", "ensemble-config-a-string"),
+    case("library", lambda: LSTMEnsemble(generator=1), r"generator must be a torch\.Generator or None, got 1; e\.g\. generator=torch\.Generator\(\)\.manual_seed\(1\)", "ensemble-generator-an-int"),
+    case("library", lambda: LSTMEnsemble(generator=np.random.default_rng(0)), r"generator must be a torch\.Generator or None, got Generator\(PCG64\)", "ensemble-generator-numpy"),
+    case("library", lambda: CostWeights(np.float32(NAN)), r"lambda_var must be a finite number, got nan", "numpy-nan-still-refused"),
+    case("library", lambda: LinearSchedule(num_cycles=np.float64(3)), r"schedule num_cycles must be an integer >= 1, got 3\.0", "numpy-float-is-no-count"),
+    case("library", lambda: EnsembleConfig(num_members=np.True_), r"num_members must be an integer >= 1, got True", "numpy-bool-is-no-count"),
+    case("library", lambda: EnsembleConfig(keep_prob=np.float32(1.5)), r"keep_prob must lie in \(0, 1\] .*got 1\.5", "numpy-keep-prob-above-1"),
     case("library", lambda: EnsembleConfig(keep_prob=1.5), r"keep_prob must lie in \(0, 1\] .*got 1\.5", "keep-prob-above-1"),
     case("library", lambda: EnsembleConfig(keep_prob=NAN), r"keep_prob must lie in \(0, 1\] .*got nan", "keep-prob-nan"),
     case("library", lambda: EnsembleConfig(keep_prob=True), r"keep_prob must lie in \(0, 1\] .*got True", "keep-prob-bool"),
@@ -200,8 +332,25 @@ def _checkout_entries() -> set[str]:
     return entries
 
 
+def _free_port() -> int:
+    """A loopback port that nothing listens on (bound, then released)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
 def _fill(args: list[str], tmp: Path, outside: Path) -> list[str]:
-    return [a.replace("{tmp}", str(tmp)).replace("{outside}", str(outside)) for a in args]
+    from joblib import cpu_count
+
+    climb_out = str(tmp) + "/.." * (len(tmp.parts) - 1) + str(outside)  # {tmp}/../../.. up to / , then {outside}
+    values = {"{tmp}": str(tmp), "{outside}": str(outside), "{root}": str(ROOT), "{climb_out}": climb_out,
+              "{port}": str(_free_port()), "{below_cores}": str(-cpu_count() - 1)}  # fmt: skip
+    out = []
+    for arg in args:
+        for name in sorted(values, key=lambda n: n != "{climb_out}"):  # {climb_out} holds "{outside}"'s value
+            arg = arg.replace(name, values[name])
+        out.append(arg)
+    return out
 
 
 def _run_cli(main, args: list[str]) -> int:
@@ -217,9 +366,13 @@ def test_bad_input_is_refused_clearly_and_writes_nothing(kind, payload, pattern,
     monkeypatch.chdir(tmp_path)  # anything written relative to the working directory would show up here
     before = _checkout_entries()
     pattern = pattern.replace("{outside}", re.escape(str(outside)))
-    if kind in ("sweep", "reproduce"):
+    if kind in ("sweep", "reproduce", "stage"):
         if kind == "sweep":
             code = _run_cli(sweep.main, [*store_overrides(tmp_path), *_fill(payload, tmp_path, outside)])
+        elif kind == "stage":
+            name, args = payload
+            entry = aggregate.main if name == "aggregate" else lambda a: stage.main(name, a)
+            code = _run_cli(entry, [*store_overrides(tmp_path), *_fill(args, tmp_path, outside)])
         else:
             args = ["--budget", "smoke", "--seeds", "2", "--out", str(tmp_path / "results"),
                     *_fill(payload, tmp_path, outside), *store_overrides(tmp_path)]  # fmt: skip
@@ -242,7 +395,7 @@ def test_bad_input_is_refused_clearly_and_writes_nothing(kind, payload, pattern,
 
 def test_the_table_covers_every_kind():
     kinds = [p.values[0] for p in CASES]
-    assert len(CASES) >= 24 and all(kinds.count(k) >= 4 for k in ("sweep", "reproduce", "env", "library"))
+    assert len(CASES) >= 24 and all(kinds.count(k) >= 4 for k in ("sweep", "reproduce", "stage", "env", "library"))
 
 
 def test_outputs_outside_are_allowed_on_request(tmp_path, outside):
@@ -260,3 +413,95 @@ def test_default_and_temp_locations_are_allowed(tmp_path, monkeypatch):
     check_output_locations(compose_config([]))  # the checkout's own cache/, mlruns/
     check_output_location(tmp_path / "cache", "cache")
     assert not (tmp_path / "cache").exists()
+
+
+def test_stepping_after_the_end_is_an_error_until_reset():
+    ended = r"the episode has ended \(terminated or truncated\): call reset\(\) before step\(\)"
+    with pytest.raises(RuntimeError, match=ended):
+        _ended_episode_step()
+    env = PedestrianAvoidanceEnv(pedestrian="static")
+    env.reset(seed=0)
+    env.step(5)  # a fresh episode steps again after reset
+
+
+def test_numpy_scalars_are_accepted_as_the_numbers_they_hold():
+    assert CostWeights(np.float32(1)) == CostWeights(1.0) and type(CostWeights(np.float32(1)).lambda_var) is float
+    schedule = LinearSchedule(start=np.float64(-10), end=np.int64(10), num_cycles=np.int64(3))
+    assert schedule == LinearSchedule(-10.0, 10, 3) and schedule(1) == 0.0
+    config = EnsembleConfig(num_members=np.int64(2), keep_prob=np.float64(0.5))
+    plain = EnsembleConfig(num_members=2, keep_prob=0.5)
+    assert config == plain and hash(config) == hash(plain)
+    assert type(config.num_members) is int
+    assert TrainConfig(num_cycles=np.int32(2), class_balance=np.True_) == TrainConfig(num_cycles=2, class_balance=True)
+    assert EnvConfig(dt=np.float32(0.25)) == EnvConfig(dt=0.25)
+    assert ObservationCorruption(drop_prob=np.float64(0.5)) == ObservationCorruption(drop_prob=0.5)
+
+
+def test_one_dropout_site_may_be_given_as_a_string():
+    from pipelines.config import build_job
+
+    assert EnsembleConfig(dropout_sites="output").dropout_sites == ("output",)
+    job = build_job(compose_config(["model.ensemble.dropout_sites=output", "+scenario=train"]))
+    assert job.ensemble.dropout_sites == ("output",)
+
+
+@pytest.mark.parametrize("uri, folder", [
+    ("file:///abs/path/mlruns", Path("/abs/path/mlruns")),  # the leading slash stays
+    ("file://localhost/abs/mlruns", Path("/abs/mlruns")),
+    ("file:relative/mlruns", Path("relative/mlruns")),
+    ("file:///with%20space", Path("/with space")),
+    ("sqlite:////abs/mlflow.db", Path("/abs")),
+    ("sqlite:///relative/mlflow.db", Path("relative")),
+    ("file://otherhost/x", None),
+    ("http://127.0.0.1:5000", None),
+])  # fmt: skip
+def test_tracking_dir_keeps_absolute_file_uris_absolute(uri, folder):
+    from pipelines.config import tracking_dir
+
+    assert tracking_dir(uri) == folder
+
+
+@pytest.mark.parametrize("overrides", [
+    ["seed=range(4)"], ["seed=range(1,10,3)"], ["seed=range(5,0,-2)"], ["model=aware,unaware", "seed=0,1,2"],
+    ["+scenario=all", "seed=0,1"], ["+scenario=noise,all"], ["env.dt=range(0.1,0.5,0.1)"], ["seed=7"],
+    ["seed=shuffle(range(3))", "model=aware,unaware"], ["seed=sort(3,1,2)"],
+])  # fmt: skip
+def test_the_sweep_is_counted_exactly_as_it_expands(overrides):
+    from pipelines.checks import first_combination, sweep_size
+
+    combos = sweep.expand_overrides(overrides)
+    assert sweep_size(overrides)[0] == len(combos)
+    first = first_combination(overrides)
+    assert sorted(first) == sorted(combos[0]) or first in combos
+
+
+def test_max_jobs_is_a_limit_that_can_be_raised(tmp_path):
+    args = [*store_overrides(tmp_path), "model=aware,unaware", "seed=range(3)", "+scenario=train"]
+    with pytest.raises(ConfigError, match=r"the sweep has 6 combinations .* more than max_jobs=5; .*max_jobs=6"):
+        sweep.plan([*args, "max_jobs=5"], prepare=False)
+    assert len(sweep.plan([*args, "max_jobs=6"], prepare=False).evaluations) == 6
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_n_jobs_is_capped_at_the_cores_unless_oversubscribed(tmp_path, capsys):
+    from joblib import cpu_count
+
+    args = [*store_overrides(tmp_path), "+scenario=train"]
+    assert sweep.plan([*args, "n_jobs=1000"], prepare=False).settings["n_jobs"] == cpu_count()
+    assert f"note: n_jobs=1000 capped at the {cpu_count()} cores" in capsys.readouterr().err
+    assert sweep.plan([*args, "n_jobs=1000", "oversubscribe=true"], prepare=False).settings["n_jobs"] == 1000
+    assert sweep.plan([*args, f"n_jobs={-cpu_count()}"], prepare=False).settings["n_jobs"] == -cpu_count()  # 1 worker
+    assert capsys.readouterr().err == ""
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_an_existing_key_may_be_set_with_plus_plus_and_a_quoted_non_ascii_value_composes():
+    assert compose_config(["++budget.eval_episodes=7"]).budget.eval_episodes == 7
+    assert compose_config(["layout=easy", "+layout.options.robot_heading=0.5"]).layout.options.robot_heading == 0.5
+    assert compose_config(["study='café'"]).study == "café"  # parsed; refused later as a folder name (see CASES)
+
+
+def test_a_long_but_valid_study_name_plans(tmp_path):
+    name = "a" * 255
+    plan = sweep.plan([*store_overrides(tmp_path), f"study={name}", "+scenario=train"], prepare=False)
+    assert plan.settings["experiment"] == name
