@@ -304,6 +304,60 @@ def test_a_read_only_tracking_store_gives_a_clear_error(tmp_path, capsys):
     assert len(cache_entries(tmp_path)) == 2
 
 
+def _listing(folder: Path) -> dict[str, bytes | None]:
+    """Every path under ``folder`` with its bytes (None for a folder)."""
+    return {str(p.relative_to(folder)): None if p.is_dir() else p.read_bytes() for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("entry", ["sweep", "train", "aggregate"])
+def test_a_malformed_tracking_store_is_named_as_such_and_left_alone(tmp_path, capsys, entry):
+    from pipelines import aggregate, stage
+
+    db = tmp_path / "mlruns" / "mlflow.db"
+    db.parent.mkdir()
+    db.write_bytes(b"this is not an SQLite database\n" * 100)
+    before = _listing(tmp_path)
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    main = {"sweep": sweep.main, "train": lambda a: stage.main("train", a), "aggregate": aggregate.main}[entry]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"the tracking store '{db}' is not a usable SQLite database (file is not a database); move it aside" in err
+    assert "locked" not in err and err.count("\n") == 1
+    assert _listing(tmp_path) == before  # nothing made, the store untouched
+
+
+def _block_writes(folder: Path, on: bool) -> bool:
+    """Make ``folder`` refuse new files, as a full disk does (the immutable flag for root); False if impossible."""
+    if os.geteuid() == 0:
+        return _immutable(folder, on)
+    folder.chmod(0o555 if on else 0o755)
+    return True
+
+
+def test_a_job_that_failed_then_finished_keeps_one_record(tmp_path, capsys):
+    """A job that failed on a cache refusing writes (a full disk), rerun once the space is back, ends up as one
+    FINISHED run: the finished run replaces its FAILED ones."""
+    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
+    blocked = tmp_path / "cache" / "train"
+    blocked.mkdir(parents=True)
+    if not _block_writes(blocked, True):
+        pytest.skip("chattr +i is not available on this file system")
+    try:
+        assert sweep.main(args) == 1
+    finally:
+        _block_writes(blocked, False)
+    assert "1 job(s) failed" in capsys.readouterr().err
+    (failed,) = job_runs(tmp_path)
+    assert failed.info.status == "FAILED" and failed.data.tags["kind"] == "train"
+    assert sweep.main(args) == 0
+    runs = job_runs(tmp_path)
+    assert sorted(r.data.tags["kind"] for r in runs) == ["evaluate", "train"]
+    assert all(r.info.status == "FINISHED" for r in runs)
+    assert failed.data.tags["config_hash"] in {r.data.tags["config_hash"] for r in runs}
+    assert failed.info.run_id not in {r.info.run_id for r in runs}
+    assert_each_job_once(tmp_path, jobs=2)
+
+
 # -- two sweeps at once -----------------------------------------------------------------------------
 
 
