@@ -11,8 +11,14 @@ program 3) is returned.
 
 Conventions are RVO2's:
 
-- neighbours are visited in order of increasing distance (ties keep their given
-  order), which is the order RVO2's k-d tree produces;
+- neighbours are visited in order of increasing distance, which is the order
+  RVO2's neighbour search produces. Neighbours at exactly the same distance are
+  taken in the order RVO2's k-d tree (leaf size 10) visits them in a simulator
+  that holds the agent followed by its neighbours, in the given order, at its
+  first step: the given order for up to nine neighbours (agent and neighbours
+  fit one leaf), the tree's order beyond (:func:`rvo2_visit_order`). A running
+  RVO2 simulation rebuilds its tree from the previous step's permutation, so
+  there ties at later steps follow its history, which no single call can know;
 - every given neighbour is used (RVO2 with an unlimited neighbour distance and
   ``max_neighbors >= k``); to leave a neighbour out, do not pass it;
 - when two agents already overlap, the half-plane resolves the overlap within
@@ -32,16 +38,20 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "RVO2_LEAF_SIZE",
     "RVO_EPSILON",
     "orca_lines",
     "orca_one_neighbor_scalar",
     "orca_velocity",
     "orca_velocity_one_neighbor",
     "orca_velocity_xy",
+    "rvo2_visit_order",
 ]
 
 #: Tolerance below which two half-plane directions count as parallel (RVO2's value).
 RVO_EPSILON = 1e-5
+#: Agents per leaf of RVO2's k-d tree (``MAX_LEAF_SIZE``).
+RVO2_LEAF_SIZE = 10
 
 
 def orca_velocity(
@@ -125,6 +135,12 @@ def orca_velocity(
         # RVO2 visits neighbours nearest first; the order changes the linear program.
         dist_sq = (pos[:, None, 0] - npos[..., 0]) ** 2 + (pos[:, None, 1] - npos[..., 1]) ** 2
         order = np.argsort(dist_sq, axis=1, kind="stable")
+        if k + 1 > RVO2_LEAF_SIZE:  # ties beyond one leaf: in the k-d tree's visiting order
+            ordered = np.take_along_axis(dist_sq, order, axis=1)
+            for i in np.flatnonzero(np.any(ordered[:, 1:] == ordered[:, :-1], axis=1)):
+                rank = np.empty(k + 1, dtype=np.int64)
+                rank[rvo2_visit_order(np.vstack([pos[i : i + 1], npos[i]]))] = np.arange(k + 1)
+                order[i] = np.lexsort((rank[1:], dist_sq[i]))
         npos = np.take_along_axis(npos, order[..., None], axis=1)
         nvel = np.take_along_axis(nvel, order[..., None], axis=1)
         nrad = np.take_along_axis(nrad, order, axis=1)
@@ -134,6 +150,69 @@ def orca_velocity(
         horizon, step,
     )  # fmt: skip
     return np.stack([vx, vy], axis=-1)
+
+
+def rvo2_visit_order(points: np.ndarray) -> list[int]:
+    """The order in which RVO2's neighbour query from ``points[0]`` visits ``points`` (``(m, 2)``).
+
+    RVO2 builds a k-d tree over all agents (``KdTree::buildAgentTreeRecursive``):
+    a node of more than :data:`RVO2_LEAF_SIZE` agents is split at the middle of
+    its bounding box along the box's longer side (y when equal) by swapping
+    agents in place; the query (``queryAgentTreeRecursive``) descends into the
+    child whose box is nearer first (the right one when both are as near). The
+    arithmetic is in the dtype of ``points``, as RVO2's is in float32.
+    """
+    points = np.asarray(points)
+    dt = points.dtype.type
+    half, zero = dt(0.5), dt(0)
+    idx = list(range(len(points)))
+
+    def build(begin: int, end: int):
+        sub = points[idx[begin:end]]
+        box = (sub[:, 0].min(), sub[:, 0].max(), sub[:, 1].min(), sub[:, 1].max())
+        if end - begin <= RVO2_LEAF_SIZE:
+            return begin, end, box, None
+        min_x, max_x, min_y, max_y = box
+        axis = 0 if max_x - min_x > max_y - min_y else 1
+        split = half * (max_x + min_x) if axis == 0 else half * (max_y + min_y)
+        left, right = begin, end
+        while left < right:
+            while left < right and points[idx[left], axis] < split:
+                left += 1
+            while right > left and points[idx[right - 1], axis] >= split:
+                right -= 1
+            if left < right:
+                idx[left], idx[right - 1] = idx[right - 1], idx[left]
+                left += 1
+                right -= 1
+        if left == begin:
+            left += 1
+        return begin, end, box, (build(begin, left), build(left, end))
+
+    x, y = points[0]
+
+    def box_dist_sq(box) -> float:
+        min_x, max_x, min_y, max_y = box
+        return (
+            max(zero, min_x - x) ** 2
+            + max(zero, x - max_x) ** 2
+            + max(zero, min_y - y) ** 2
+            + max(zero, y - max_y) ** 2
+        )
+
+    order: list[int] = []
+
+    def query(node) -> None:
+        begin, end, _, children = node
+        if children is None:
+            order.extend(idx[begin:end])
+            return
+        near, far = children if box_dist_sq(children[0][2]) < box_dist_sq(children[1][2]) else children[::-1]
+        query(near)
+        query(far)
+
+    query(build(0, len(points)))
+    return order
 
 
 def _as(value, dtype, shape, name) -> np.ndarray:

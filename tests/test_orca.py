@@ -136,3 +136,57 @@ def test_bad_input_is_rejected(change, message):
     args.update(change)
     with pytest.raises(ValueError, match=message):
         orca_velocity(**args)
+
+
+# Twenty points with integer coordinates at exactly distance 25 from the origin: equal in any precision.
+RING = np.array([(x, y) for x in range(-25, 26) for y in range(-25, 26) if x * x + y * y == 625], dtype=F32)
+
+
+def tied_cases(rng, n):
+    """Agents whose ten to twenty neighbours all lie at exactly the same distance, in random order."""
+    for _ in range(n):
+        k = int(rng.integers(10, len(RING) + 1))
+        pos = rng.integers(-3, 4, 2).astype(F32)  # integers keep every distance exact
+        scale = F32(rng.choice([1 / 64, 1 / 32, 1 / 16]))  # powers of two: still exact; close enough to overlap
+        npos = pos + RING[rng.permutation(len(RING))[:k]] * scale
+        yield [pos, rng.uniform(-1, 1, 2).astype(F32), F32(rng.uniform(0.2, 0.8)), rng.uniform(-2, 2, 2).astype(F32),
+               F32(rng.uniform(0.5, 2)), npos, rng.uniform(-1.5, 1.5, (k, 2)).astype(F32),
+               rng.uniform(0.2, 0.8, k).astype(F32)]  # fmt: skip
+
+
+def test_ties_beyond_one_leaf_follow_rvo2s_kd_tree(rng):
+    from safenav.orca import orca_velocity_xy
+
+    differ = 0
+    for case in tied_cases(rng, 600):
+        pos, vel, radius, pref, max_speed, npos, nvel, nrad = case
+        dist = ((npos - pos) ** 2).sum(-1)
+        assert np.all(dist == dist[0])  # every neighbour tied
+        ref = rvo2_velocity(*case, 5.0, 0.1)
+        ours = orca_velocity(*(np.asarray(a)[None] for a in case), F32(5.0), F32(0.1))[0]
+        np.testing.assert_allclose(ours, ref, atol=1e-6, rtol=0)
+        # The given order (what a stable sort keeps) gives another answer, rarely (when no velocity satisfies
+        # every half-plane) but by up to a metre per second.
+        given = orca_velocity_xy(pos[None, 0], pos[None, 1], vel[None, 0], vel[None, 1], radius[None], pref[None, 0],
+                                 pref[None, 1], max_speed[None], npos[None, :, 0], npos[None, :, 1], nvel[None, :, 0],
+                                 nvel[None, :, 1], nrad[None], F32(5.0), F32(0.1))  # fmt: skip
+        differ += np.abs(np.array([given[0][0], given[1][0]]) - ref).max() > 1e-3
+    assert differ >= 1, differ  # 2 of these 600, one by 3 m/s
+
+
+def test_up_to_nine_tied_neighbours_keep_the_given_order(rng):
+    from safenav.orca import rvo2_visit_order
+
+    for k in range(1, 10):
+        points = np.vstack([np.zeros((1, 2), F32), RING[rng.permutation(len(RING))[:k]]])
+        assert rvo2_visit_order(points) == list(range(k + 1))  # one leaf: RVO2 visits them as given
+    ties = [case for case in tied_cases(rng, 50) if len(case[5]) <= 9]
+    assert not ties  # (the tied cases above all need the tree)
+    pos, vel, radius, pref, max_speed = np.zeros(2, F32), np.zeros(2, F32), F32(0.3), np.array([1, 0], F32), F32(1)
+    for k in range(2, 10):
+        npos = RING[rng.permutation(len(RING))[:k]] * F32(0.0625)
+        nvel, nrad = rng.uniform(-1, 1, (k, 2)).astype(F32), np.full(k, 0.3, F32)
+        ref = rvo2_velocity(pos, vel, radius, pref, max_speed, npos, nvel, nrad, 5.0, 0.1)
+        ours = orca_velocity(pos[None], vel[None], radius[None], pref[None], max_speed[None], npos[None], nvel[None],
+                             nrad[None], F32(5.0), F32(0.1))[0]  # fmt: skip
+        np.testing.assert_allclose(ours, ref, atol=1e-6, rtol=0)
