@@ -358,6 +358,47 @@ def test_a_job_that_failed_then_finished_keeps_one_record(tmp_path, capsys):
     assert_each_job_once(tmp_path, jobs=2)
 
 
+@pytest.mark.slow
+def test_a_tracking_server_failing_mid_sweep_is_retried_four_times(monkeypatch):
+    """A server that answers its health check (so the sweep starts) and then fails every request: MLflow's
+    requests are retried 4 times, 1 s apart doubling (15 s), not its default 7 from 2 s (253 s)."""
+    import threading
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    from mlflow.exceptions import MlflowException
+
+    from pipelines.tracking import SERVER_RETRIES, Tracker, check_store
+
+    for name in SERVER_RETRIES:  # the defaults under test; teardown restores the environment as it was
+        monkeypatch.setenv(name, "0")
+        monkeypatch.delenv(name)
+    calls = []
+
+    class Failing(BaseHTTPRequestHandler):
+        def do_GET(self):  # noqa: N802 - http.server's name
+            calls.append(self.path)
+            self.send_response(200 if self.path == "/health" else 503)
+            self.end_headers()
+
+        do_POST = do_GET  # noqa: N815
+
+        def log_message(self, *args):  # quiet
+            pass
+
+    server = ThreadingHTTPServer(("127.0.0.1", 0), Failing)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    uri = f"http://127.0.0.1:{server.server_address[1]}"
+    try:
+        check_store(uri, 5.0)  # answers: the sweep would start
+        with pytest.raises(MlflowException):
+            Tracker(uri, "default")
+    finally:
+        server.shutdown()
+        server.server_close()
+    api = [c for c in calls if c.startswith("/api/")]
+    assert len(api) == 1 + 4 and len(set(api)) == 1, calls
+
+
 # -- two sweeps at once -----------------------------------------------------------------------------
 
 
