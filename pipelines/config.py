@@ -438,8 +438,10 @@ def check_results_location(cfg: DictConfig) -> Path:
     return results / study
 
 
-#: Tracking URIs the pipeline uses: a local SQLite file, a local file store, an MLflow server.
+#: Tracking URIs the pipeline uses: a local SQLite file, a local file store, an MLflow server, or one of
+#: the database servers MLflow stores runs in (``postgresql://``, ``mysql+pymysql://``, ...).
 TRACKING_SCHEMES = ("sqlite", "file", "http", "https")
+DATABASE_SCHEMES = ("postgresql", "mysql", "mssql")
 
 
 def check_tracking_uri(cfg: DictConfig) -> str:
@@ -448,6 +450,8 @@ def check_tracking_uri(cfg: DictConfig) -> str:
     from_env = os.environ.get("MLFLOW_TRACKING_URI") == uri
     source = " (from the environment variable MLFLOW_TRACKING_URI)" if from_env else ""
     scheme, _, rest = uri.partition(":")
+    if scheme.partition("+")[0] in DATABASE_SCHEMES and rest.startswith("//") and len(rest) > 2:
+        return uri  # a database server answers for itself
     ok = {"sqlite": rest.startswith("///") and len(rest) > 3 and not rest.endswith("/"),
           "file": bool(rest.strip("/")), "http": re.fullmatch(r"//([^/\s:\[\]]+|\[[0-9a-fA-F:]+\])(:\d+)?(/\S*)?", rest) is not None}  # fmt: skip
     ok["https"] = ok["http"]
@@ -455,7 +459,7 @@ def check_tracking_uri(cfg: DictConfig) -> str:
         fix = " (unset it, or set it to one of these)" if from_env else ""
         raise ConfigError(f"tracking.uri={uri!r}{source} is not a tracking URI this pipeline uses; valid forms: "
                           "sqlite:////abs/path/mlflow.db (a local file), file:///abs/folder, http://HOST:PORT "
-                          f"(an MLflow server, with tracking=server){fix}")  # fmt: skip
+                          f"(an MLflow server, with tracking=server), postgresql://HOST/DB{fix}")  # fmt: skip
     if scheme == "file" and tracking_dir(uri) is None:
         raise ConfigError(f"tracking.uri={uri!r}{source} names a file on another host; use file:///abs/folder "
                           "or an MLflow server, http://HOST:PORT")  # fmt: skip

@@ -505,3 +505,25 @@ def test_a_long_but_valid_study_name_plans(tmp_path):
     name = "a" * 255
     plan = sweep.plan([*store_overrides(tmp_path), f"study={name}", "+scenario=train"], prepare=False)
     assert plan.settings["experiment"] == name
+
+
+@pytest.mark.parametrize("value", ["garbage", "databrick", "sqlite:/relative.db", "http//127.0.0.1:5000"])
+def test_a_garbage_mlflow_tracking_uri_is_named_with_its_source(value, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", value)
+    before = _checkout_entries()
+    args = [f"paths.cache={tmp_path / 'cache'}", f"tracking.artifact_root={tmp_path / 'art'}", "budget=smoke"]
+    assert sweep.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: tracking.uri={value!r} (from the environment variable MLFLOW_TRACKING_URI) is "
+                          "not a tracking URI this pipeline uses") and err.count("\n") == 1  # fmt: skip
+    assert "(unset it, or set it to one of these)" in err
+    assert sorted(tmp_path.iterdir()) == [] and _checkout_entries() <= before
+
+
+@pytest.mark.parametrize("uri", ["postgresql://user@127.0.0.1/mlflow", "mysql+pymysql://u@127.0.0.1/db",
+                                 "file:relative/mlruns", "https://mlflow.example:443/"])  # fmt: skip
+def test_other_tracking_uris_mlflow_stores_in_pass_the_check(uri):
+    from pipelines.config import check_tracking_uri
+
+    assert check_tracking_uri(compose_config([f"tracking.uri={uri}"])) == uri
