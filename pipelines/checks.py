@@ -20,22 +20,24 @@ from pipelines.config import (
     compose_config,
     lock_timeout,
     normalize_overrides,
+    quoting_hint,
 )
 
 
 def _parse(overrides: list[str]) -> list:
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
+    parser = OverridesParser.create()
     try:
-        return OverridesParser.create().parse_overrides(normalize_overrides(overrides))
+        return parser.parse_overrides(normalize_overrides(overrides))
     except Exception as err:  # noqa: BLE001 - Hydra's parse errors
         text = str(err).splitlines()[0] if str(err).strip() else type(err).__name__
-        foreign = [o for o in overrides if not o.isascii()]
-        if foreign:
-            key, _, value = foreign[0].partition("=")
-            raise ConfigError(f"cannot parse {foreign[0]!r}: a value with characters outside ASCII must be "
-                              f"quoted, e.g. {key}='{value}' (in the shell: \"{key}='{value}'\")") from None  # fmt: skip
-        raise ConfigError(f"cannot parse the overrides {overrides}: {text}") from None
+    for override in overrides:  # which one
+        try:
+            parser.parse_overrides(normalize_overrides([override]))
+        except Exception:  # noqa: BLE001
+            raise ConfigError(quoting_hint([override]) or f"cannot parse {override!r}: {text}") from None
+    raise ConfigError(f"cannot parse the overrides {overrides}: {text}")
 
 
 def _axis_size(override) -> int:

@@ -189,6 +189,16 @@ def check_targets(node: Any, path: str = "") -> None:
         check_targets(value, where)
 
 
+def quoting_hint(overrides: list[str]) -> str | None:
+    """For overrides Hydra cannot parse: the first with a non-ASCII character, and how to quote it."""
+    foreign = [o for o in overrides if not o.isascii()]
+    if not foreign:
+        return None
+    key, _, value = foreign[0].partition("=")
+    return (f"cannot parse {foreign[0]!r}: a value with characters outside ASCII must be quoted, "
+            f"e.g. {key}='{value}' (in the shell: \"{key}='{value}'\")")  # fmt: skip
+
+
 def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
     text = str(err).strip().splitlines()[0].rstrip(".") if str(err).strip() else type(err).__name__
     several = re.match(r"Ambiguous value for argument '(.+)'$", text) or re.match(
@@ -198,11 +208,9 @@ def _explain_hydra_error(err: Exception, overrides: list[str]) -> str:
         return (f"{several.group(1)!r} gives several values, but a stage (train, evaluate, aggregate, ...) takes "
                 "one value per key; the sweep takes many: python -m pipelines.sweep " + several.group(1) +
                 " (or run the stage once per value)")  # fmt: skip
-    foreign = [o for o in overrides if not o.isascii()]
-    if foreign and ("Lexer" in text or "token recognition" in text or "mismatched input" in text):
-        key, _, value = foreign[0].partition("=")
-        return (f"cannot parse {foreign[0]!r}: a value with characters outside ASCII must be quoted, "
-                f"e.g. {key}='{value}' (in the shell: \"{key}='{value}'\")")  # fmt: skip
+    hint = quoting_hint([o for o in overrides if o in text])  # the override the lexer names
+    if hint and ("Lexer" in text or "token recognition" in text or "mismatched input" in text):
+        return hint
     for group in GROUPS:
         if f"'{group}/" in text or f"group '{group}'" in text or f"In '{group}'" in text:
             return f"{text}. Valid options for '{group}': {', '.join(group_options(group))}."

@@ -175,6 +175,7 @@ CASES = [
     case("sweep", ["study=café"], r"cannot parse 'study=café': a value with characters outside ASCII must be quoted, e\.g\. study='café'", "non-ascii-unquoted"),
     case("sweep", ["study=x", "model=unaware,aware", "study=naïve"], r"cannot parse 'study=naïve': .*must be quoted", "non-ascii-among-others"),
     case("sweep", ["study='café'"], r"study='café' cannot name a folder", "non-ascii-quoted-is-no-folder-name"),
+    case("sweep", ["study='café'", "seed=("], r"^error: cannot parse 'seed=\(': ", "unparsable-beside-quoted-non-ascii"),
     # --- sweep: keys nothing reads
     case("sweep", ["+budget.eval_episode=100"], r"'\+budget\.eval_episode=100' adds the key 'budget\.eval_episode', which nothing reads \(a misspelt key\?\); keys that exist in 'budget': episodes_per_cycle, eval_episodes", "plus-typo-in-a-group"),
     case("sweep", ["+foo=bar"], r"'\+foo=bar' adds the key 'foo', which nothing reads.*keys that exist in the config: budget, env", "plus-typo-top-level"),
