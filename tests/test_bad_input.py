@@ -178,12 +178,12 @@ CASES = [
     case("sweep", ["study='café'", "seed=("], r"^error: cannot parse 'seed=\(': ", "unparsable-beside-quoted-non-ascii"),
     # --- sweep: keys nothing reads
     case("sweep", ["+budget.eval_episode=100"], r"'\+budget\.eval_episode=100' adds the key 'budget\.eval_episode', which nothing reads \(a misspelt key\?\); keys that exist in 'budget': episodes_per_cycle, eval_episodes", "plus-typo-in-a-group"),
-    case("sweep", ["+foo=bar"], r"'\+foo=bar' adds the key 'foo', which nothing reads.*keys that exist in the config: budget, env", "plus-typo-top-level"),
+    case("sweep", ["+foo=bar"], r"'\+foo=bar' adds the key 'foo', which nothing reads.*keys that exist in the config: budget, cell, detection, env", "plus-typo-top-level"),
     case("sweep", ["++budget.eval_episode=100"], r"'\+\+budget\.eval_episode=100' adds the key 'budget\.eval_episode', which nothing reads", "plus-plus-typo"),
     case("sweep", ["+tracking.lock_timeout=5"], r"adds the key 'tracking\.lock_timeout', which nothing reads.*lock_timeout_s", "plus-typo-in-tracking"),
     case("sweep", ["+model.ensemble.dropout=0.5"], r"adds the key 'model\.ensemble\.dropout', which nothing reads.*keep_prob", "plus-typo-in-the-ensemble"),
     # --- reproduce
-    case("reproduce", ["--seeds", "1000000000"], r"^error: the sweep has 10000000000 combinations \(2 from model=aware,unaware x 5 from \+scenario=all x 1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000", "a-billion-seeds"),
+    case("reproduce", ["--seeds", "1000000000"], r"^error: the sweep has 10000000000 combinations \(2 from model=aware,unaware x 5 from \+scenario=all x 1000000000 from seed=range\(0,1000000000\)\), more than max_jobs=2000", "a-billion-seeds"),
     case("reproduce", ["max_jobs=3"], r"^error: the sweep has \d+ combinations .* more than max_jobs=3", "max-jobs-below-a-study"),
     case("reproduce", ["--n-jobs", "-100"], r"^error: n_jobs=-100 leaves no worker", "n_jobs-far-below-the-cores"),
     case("reproduce", ["--out", "{root}/README.md"], r"^error: the --out location '.*README\.md' is not a folder", "out-is-a-file"),
