@@ -203,6 +203,9 @@ CASES = [
     case("stage", ("evaluate", ["scenario=train", "study=../x"]), r"^error: study='\.\./x' cannot name a folder", "evaluate-study-climbs-out"),
     case("stage", ("train", ["seed=18446744073709551616"]), r"^error: seed=18446744073709551616 is too large", "train-seed-above-2-64"),
     case("stage", ("train", ["tracking.artifact_root=rel"]), r"^error: tracking\.artifact_root='rel' is a relative path", "train-relative-artifact-root"),
+    case("stage", ("train", ["study=naïve"]), r"^error: cannot parse 'study=naïve': a value with characters outside ASCII must be quoted", "train-non-ascii-unquoted"),
+    case("stage", ("aggregate", ["tracking=server", "tracking.uri=http://127.0.0.1:{port}", "tracking.lock_timeout_s=1"]), r"^error: the tracking server http://127\.0\.0\.1:\d+ does not answer", "aggregate-dead-server"),
+    case("stage", ("evaluate", ["scenario=train", "n_jobs=1", "+scenario.corruption.noise=1"]), r"^error: '\+scenario\.corruption\.noise=1' adds the key", "evaluate-plus-typo-in-the-scenario"),
     # --- reproduce
     case("reproduce", ["--budget", "huge"], r"^error: unknown budget 'huge'; valid: " + BUDGETS, "unknown-budget"),
     case("reproduce", ["--seeds", "1"], r"^error: --seeds must be at least 2 .*got 1$", "one-seed"),
