@@ -81,11 +81,18 @@ def sweep_size(overrides: list[str]) -> tuple[int, list[tuple[str, int]]]:
 
 
 def first_combination(overrides: list[str]) -> list[str] | None:
-    """The sweep's first combination as plain overrides (None for an empty sweep), listing no axis."""
+    """One combination of the sweep as plain overrides (None for an empty sweep), listing no axis: a range
+    gives its start (even shuffled, which Hydra would list in full to shuffle)."""
+    from hydra.core.override_parser.types import RangeSweep
+
     combo = []
     for override in _parse(overrides):
         key = override.get_key_element()
-        if override.is_sweep_override():
+        if override.is_sweep_override() and isinstance(override.value(), RangeSweep):
+            if _axis_size(override) == 0:
+                return None
+            value = str(override.value().start)
+        elif override.is_sweep_override():
             value = next(iter(override.sweep_string_iterator()), None)
             if value is None:
                 return None

@@ -147,6 +147,7 @@ CASES = [
     case("sweep", ["paths.cache={root}/README.md/cache"], r"the cache location '.*README\.md/cache' is not a folder \(its part '.*README\.md' is a file\)", "cache-inside-a-file"),
     case("sweep", ["tracking.artifact_root={root}/README.md/art"], r"the MLflow artifact location .* is not a folder \(its part .*README\.md' is a file\)", "artifacts-inside-a-file"),
     # --- sweep: plan size (counted before anything is expanded) and workers
+    case("sweep", ["seed=shuffle(range(1000000000))"], r"the sweep has 1000000000 combinations", "a-billion-seeds-shuffled"),
     case("sweep", ["seed=range(1000000000)"], r"the sweep has 1000000000 combinations \(1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000; .*max_jobs=1000000000", "a-billion-seeds"),
     case("sweep", ["model=aware,unaware", "seed=range(1500)"], r"the sweep has 3000 combinations \(2 from model=aware,unaware x 1500 from seed=range\(1500\)\), more than max_jobs=2000", "product-above-the-limit"),
     case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=9"], r"the sweep has 10 combinations \(5 from \+scenario=all x 2 from seed=range\(2\)\), more than max_jobs=9", "scenario-all-counts-five"),
@@ -475,8 +476,7 @@ def test_the_sweep_is_counted_exactly_as_it_expands(overrides):
 
     combos = sweep.expand_overrides(overrides)
     assert sweep_size(overrides)[0] == len(combos)
-    first = first_combination(overrides)
-    assert sorted(first) == sorted(combos[0]) or first in combos
+    assert first_combination(overrides) in combos
 
 
 def test_max_jobs_is_a_limit_that_can_be_raised(tmp_path):
