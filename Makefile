@@ -37,14 +37,21 @@ $(GA3C_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps "$$($(BIN)/python -m safenav.ga3c requirement)"
 	touch $@
 
+# Converted once per venv (python -m safenav.ga3c where: the weights' location).
+GA3C_CONVERTED := $(VENV)/.safenav-ga3c-converted
+$(GA3C_CONVERTED): $(GA3C_STAMP)
+	$(BIN)/python -m safenav.ga3c convert
+	touch $@
+
 ga3c: $(GA3C_STAMP) ## GA3C-CADRL pedestrian: install TensorFlow and gym-collision-avoidance, convert the released weights
 	$(BIN)/python -m safenav.ga3c convert
+	touch $(GA3C_CONVERTED)
 
 BUDGET ?= paper
 # Seeds of the Table 1 study; empty: the study file's count for the budget (20 at paper).
 SEEDS ?=
 
-reproduce: $(STAMP) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick for minutes)
+reproduce: $(STAMP) $(GA3C_CONVERTED) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick for minutes)
 	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
 	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS))
 
@@ -57,10 +64,10 @@ ui: $(STAMP) ## Serve the MLflow UI for this project's store on http://127.0.0.1
 demo: $(STAMP) ## Draw one episode of the environment to docs/episode.png
 	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
 
-test: $(TEST_STAMP) ## Run the fast test suite (under 10 minutes on 2 cores)
+test: $(TEST_STAMP) $(GA3C_CONVERTED) ## Run the fast test suite (under 10 minutes on 2 cores)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
 
-test-all: $(TEST_STAMP) ## Run every test, the slow ones too
+test-all: $(TEST_STAMP) $(GA3C_CONVERTED) ## Run every test, the slow ones too
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 lint: $(STAMP) ## Check style with ruff

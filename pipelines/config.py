@@ -53,6 +53,8 @@ GROUPS = (
 #: What a job of the sweep computes: the navigation pipeline (train, then evaluate) or the 1-D novelty study.
 TASKS = ("navigation", "novelty_1d")
 SCENARIOS = tuple(NOVEL_CONDITIONS)
+#: Scenario names ``behaviour_<policy>``: evaluated against that pedestrian policy, with clean observations.
+BEHAVIOUR_PREFIX = "behaviour_"
 _ENV_PEDESTRIAN_FIELDS = ("pedestrian", "pedestrian_kwargs")
 _ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not configurable
 _MPC_FIELDS = ("lambda_coll", "lambda_goal", "lambda_var_start", "lambda_var_end", "lambda_var_cycles")
@@ -86,6 +88,11 @@ def register_library_defaults() -> None:
     for name, corruption in NOVEL_CONDITIONS.items():
         cs.store(group="scenario", name=name, node={"name": name, "corruption": asdict(corruption)})
     cs.store(group="scenario", name="all", node={"name": "all", "expand": list(SCENARIOS)})
+    # Behaviour shifts: clean observations of another pedestrian than the one trained on.
+    identity = asdict(ObservationCorruption())
+    for name in PEDESTRIAN_POLICIES:
+        cs.store(group="scenario", name=f"{BEHAVIOUR_PREFIX}{name}",
+                 node={"name": f"{BEHAVIOUR_PREFIX}{name}", "corruption": identity, "pedestrian": name})  # fmt: skip
     ensemble = {k: _plain(v) for k, v in asdict(EnsembleConfig()).items() if k not in _ENSEMBLE_FIXED}
     for name, aware in (("aware", True), ("unaware", False)):
         cs.store(group="model", name=name, node={"name": name, "uncertainty_aware": aware, "ensemble": ensemble})
@@ -255,6 +262,13 @@ class JobConfig:
     #: the layout's name and its reset options as sorted (key, values) pairs (None: random episodes)
     layout: str = "random"
     episode_options: tuple[tuple[str, tuple[float, ...]], ...] | None = None
+    #: the environment of the evaluation when its scenario is a behaviour shift (None: ``env``)
+    eval_env: EnvConfig | None = None
+
+    @property
+    def evaluation_env(self) -> EnvConfig:
+        """The environment the evaluation runs in: ``env``, or another pedestrian's for a behaviour shift."""
+        return self.env if self.eval_env is None else self.eval_env
 
     def reset_options(self) -> dict[str, Any] | None:
         """The layout as reset options of the environment (None: every episode drawn at random)."""
@@ -301,19 +315,22 @@ def build_job(cfg: DictConfig) -> JobConfig:
         train = TrainConfig(**OmegaConf.to_container(cfg.train), **mpc, **budget_fields)
         eval_episodes = budget.eval_episodes
         require_int("budget.eval_episodes", eval_episodes, 1)
-        scenario = corruption = None
+        scenario = corruption = eval_env = None
         if "scenario" in cfg and cfg.scenario is not None:
             scenario = str(cfg.scenario.name)
             if "expand" in cfg.scenario:
                 raise ValueError("scenario 'all' expands only in the sweep; a single stage takes one scenario")
             corruption = ObservationCorruption.from_dict(OmegaConf.to_container(cfg.scenario.corruption))
+            if cfg.scenario.get("pedestrian") is not None:
+                eval_env = EnvConfig.from_kwargs(**{**env.to_kwargs(), "pedestrian": str(cfg.scenario.pedestrian),
+                                                    "pedestrian_kwargs": {}})  # fmt: skip
         layout, episode_options = _layout(cfg)
     except (ValueError, TypeError) as err:
         raise ConfigError(str(err)) from None
     return JobConfig(
         seed=seed, model=str(cfg.model.name), uncertainty_aware=aware, env=env, ensemble=ensemble, train=train,
         eval_lambda_var=eval_lambda, eval_episodes=eval_episodes, scenario=scenario, corruption=corruption,
-        layout=layout, episode_options=episode_options,
+        layout=layout, episode_options=episode_options, eval_env=eval_env,
     )  # fmt: skip
 
 

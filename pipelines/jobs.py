@@ -138,7 +138,7 @@ def train_spec(job: JobConfig, cache_dir: Path, progress: bool = False, resolved
 
 
 def evaluate_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
-    keyed = {"seed": job.seed, "env": job.env, "scenario": job.scenario, "corruption": job.corruption,
+    keyed = {"seed": job.seed, "env": job.evaluation_env, "scenario": job.scenario, "corruption": job.corruption,
              "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes,
              "layout": job.episode_options}  # fmt: skip
     return JobSpec("evaluate", job, cache_dir, (train.key,), False, keyed, resolved or {})

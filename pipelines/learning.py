@@ -88,7 +88,7 @@ def evaluate_counterpart(spec: JobSpec, agent: str) -> dict[str, Any]:
     seed = _eval_seed(job)  # the trained evaluation's episodes and dropout seed
     policy = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    batch = rollout(policy, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
+    batch = rollout(policy, job.evaluation_env, job.eval_episodes, seed=seed, corruption=job.corruption,
                     options=job.reset_options())  # fmt: skip
     return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}, "episodes": batch.episode_table()}
 

@@ -17,8 +17,8 @@ import numpy as np
 from pipelines.config import JobConfig, Novelty1DConfig
 from pipelines.jobs import JobSpec, verified_bytes
 
-_LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "mpc", "novelty",
-            "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
+_LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "ga3c", "mpc",
+            "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
 #: Library modules (under safenav/) whose code decides each kind's output, besides this module.
 KIND_CODE: dict[str, tuple[str, ...]] = {
     "train": _LIBRARY,
@@ -91,7 +91,7 @@ def _run_evaluate(spec: JobSpec, out: Path) -> dict[str, Any]:
     seed = _eval_seed(job)
     agent = EnsembleAgent(ensemble, weights, job.eval_episodes, robot_speed=job.env.robot_speed, dt=job.env.dt,
                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    batch = rollout(agent, job.env, job.eval_episodes, seed=seed, corruption=job.corruption,
+    batch = rollout(agent, job.evaluation_env, job.eval_episodes, seed=seed, corruption=job.corruption,
                     options=job.reset_options())  # fmt: skip
     pd.DataFrame(batch.episode_table()).to_csv(out / "episodes.csv", index=False)
     _draw_trajectories(ensemble, weights, job, seed, out)
@@ -149,7 +149,7 @@ def _draw_trajectories(ensemble, weights, job: JobConfig, seed: int, out: Path) 
         agent.record(obs[None], action)
         return int(action[0])
 
-    env = PedestrianAvoidanceEnv(**job.env.to_kwargs())
+    env = PedestrianAvoidanceEnv(**job.evaluation_env.to_kwargs())
     if job.corruption is not None and not job.corruption.is_identity:
         env = CorruptObservation(env, job.corruption)
     (out / "trajectories").mkdir()

@@ -26,13 +26,24 @@ def test_every_study_plans_without_writing(name, tmp_path):
     assert set(study.seeds) == set(study.budget) == set(reproduce.BUDGETS)
     plan = sweep.plan(study.overrides("smoke", study.seeds["smoke"], 1, paths(tmp_path)), prepare=False)
     assert plan.settings["experiment"] == study.experiment
-    assert {spec.job.seed for spec in plan.jobs} == set(range(study.seeds["smoke"]))
+    start = study.seed_start
+    assert {spec.job.seed for spec in plan.jobs} == set(range(start, start + study.seeds["smoke"]))
     assert list(tmp_path.iterdir()) == []  # prepare=False creates nothing
+
+
+def test_the_diagnosis_tunes_on_seeds_the_reported_studies_never_use(tmp_path):
+    reported, tuning = set(), set()
+    for name in reproduce.STUDY_NAMES:
+        study = reproduce.load_study(name)
+        seeds = set(range(study.seed_start, study.seed_start + study.seeds["paper"]))
+        (tuning if study.role == "diagnosis" else reported).update(seeds)
+    assert tuning == set(range(100, 105)) and not tuning & reported
 
 
 def test_the_paper_studies_have_the_papers_sizes(tmp_path):
     table1 = sweep.plan(reproduce.load_study("table1").overrides("paper", 20, 1, paths(tmp_path)), prepare=False)
-    assert len(table1.trains) == 2 * 20 and len(table1.evaluations) == 2 * 20 * 5
+    # Five paper scenarios and three behaviour shifts per session; one fixed-state detection per session.
+    assert len(table1.trains) == 2 * 20 and len(table1.evaluations) == 2 * 20 * 8 and len(table1.detections) == 40
     job = table1.trains[0].job
     assert (job.train.num_cycles, job.train.lambda_var_start, job.train.lambda_var_end) == (40, -50000.0, 200.0)
     assert job.eval_episodes == 50 and job.ensemble.num_members == 5 and job.ensemble.num_dropout_samples == 20

@@ -4,7 +4,7 @@
 # By hand: python -m pipelines.sweep budget=paper model=aware,unaware +scenario=all 'seed=range(20)' study=paper
 experiment: paper
 role: paper
-sweep: ["model=aware,unaware", "+scenario=all"]
+sweep: ["model=aware,unaware", "+scenario=all,behaviour_noncooperative,behaviour_ga3c,behaviour_static", detection=true]
 seeds: {smoke: 2, quick: 3, paper: 20}
 budget:
   smoke: [budget=smoke]
