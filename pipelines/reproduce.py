@@ -51,7 +51,7 @@ STUDIES_DIR = ROOT / "conf" / "studies"
 #: The studies `make reproduce` runs, in order, and what each feeds.
 STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label",
                "diagnosis_estimator", "diagnosis_pedestrian", "diagnosis_lambda", "diagnosis_history",
-               "diagnosis_budget")  # fmt: skip
+               "diagnosis_budget", "table1_chosen")  # fmt: skip
 ROLES = ("paper", "investigation", "diagnosis")
 
 
@@ -244,6 +244,7 @@ def study_outputs(out: Path) -> dict[str, list[Path]]:
         "gentle": sorted((out / "gentle").glob("*")),
         "noncooperative": sorted((out / "noncooperative").glob("*")),
         "episode_label": sorted((out / "episode_label").glob("*")),
+        "table1_chosen": sorted((out / "chosen").glob("*")) + [out / "claims_stated_vs_chosen.md"],
         **{name: sorted((out / "diagnosis").glob(f"{name.removeprefix('diagnosis_')}.*")) + [out / "diagnosis" / "auroc.png"]
            for name in STUDY_NAMES if name.startswith("diagnosis_")},
     }  # fmt: skip
@@ -252,7 +253,7 @@ def study_outputs(out: Path) -> dict[str, list[Path]]:
 
 #: The studies whose sessions are checked against untrained agents, and where their report goes.
 LEARNING_STUDIES = {"table1": ".", "gentle": "gentle", "noncooperative": "noncooperative",
-                    "episode_label": "episode_label"}  # fmt: skip
+                    "episode_label": "episode_label", "table1_chosen": "chosen"}  # fmt: skip
 
 
 def learning_all(plans: dict[str, sweep.Plan], outcomes: dict[str, dict], out: Path) -> list[str]:
@@ -284,13 +285,13 @@ def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
     paper_results.build(runs, curves, novelty, novelty_curves, out)
     written = ["table1.md", "table1.csv", "table1.tex", "collisions.png", "local_minima.png", "local_minima.csv",
                "novelty_1d.png", "novelty_1d.csv", "claims.md", "runs.csv"]  # fmt: skip
-    for name in ("gentle", "noncooperative"):
+    for name, folder_name in (("gentle", "gentle"), ("noncooperative", "noncooperative"), ("table1_chosen", "chosen")):
         runs = load_runs(*source(name))
-        folder = out / name
+        folder = out / folder_name
         folder.mkdir(parents=True, exist_ok=True)
         runs.sort_values(["model", "scenario", "seed"]).to_csv(folder / "runs.csv", index=False)
         paper_results.build(runs, None, None, None, folder)
-        written.append(f"{name}/ (table1, collisions.png, claims.md, runs.csv)")
+        written.append(f"{folder_name}/ (table1, collisions.png, claims.md, runs.csv)")
     folder = out / "episode_label"  # one model, two scenarios: no Table 1, only its runs (and learning.md)
     folder.mkdir(parents=True, exist_ok=True)
     load_runs(*source("episode_label")).sort_values(["model", "scenario", "seed"]).to_csv(

@@ -1,0 +1,13 @@
+# @package _global_
+# The settings the diagnosis chose, on its tuning seeds 100-104 only (results/diagnosis/), for the
+# study table1_chosen, which reports on the held-out seeds 0-19. Choices where the paper is silent:
+# the lab's RVO pedestrian at the lab's training step (the paper's environment: diagnosis H2, and
+# the goal-seeker test of tests/test_env.py), dropout masks on the LSTM output only (H1: masks on
+# the input flatten every fixed-state AUROC, masked position 0.87 -> 0.58, and the aware agent
+# collides more). One departure from a constant the paper states:
+# departure: lambda_v rises from -500, not -50000 (diagnosis H3, cell lambda_500: aware collides less than unaware in all five scenarios, 0.02-0.08 vs 0.03-0.12, and reaches more goals, 0.75 vs 0.70; from -50000 the aware agent reaches 0.60 and collides more under masked position, 0.28 vs 0.12).
+defaults:
+  - base
+cell: chosen
+mpc:
+  lambda_var_start: -500.0
