@@ -51,7 +51,7 @@ STUDIES_DIR = ROOT / "conf" / "studies"
 #: The studies `make reproduce` runs, in order, and what each feeds.
 STUDY_NAMES = ("table1", "local_minima", "novelty_1d", "gentle", "noncooperative", "episode_label",
                "diagnosis_estimator", "diagnosis_pedestrian", "diagnosis_lambda", "diagnosis_history",
-               "diagnosis_budget", "table1_chosen")  # fmt: skip
+               "diagnosis_budget", "diagnosis_chosen", "table1_chosen")  # fmt: skip
 ROLES = ("paper", "investigation", "diagnosis")
 
 
