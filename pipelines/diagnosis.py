@@ -11,8 +11,9 @@ For every cell this writes, with means and 95 % CIs over seeds:
   a condition over that on the training distribution, per seed (``evaluate`` runs);
 - collisions and goals of the aware and the unaware model per scenario.
 
-Files: ``<out>/<hypothesis>.{md,csv}`` and ``<out>/auroc.png`` (AUROC per condition
-for each cell, a panel per hypothesis).
+Files: ``<out>/<hypothesis>.{md,csv}``, ``<out>/<hypothesis>_runs.csv`` (one row per
+evaluation, with the MLflow runs it comes from) and ``<out>/auroc.png`` (AUROC per
+condition for each cell, a panel per hypothesis).
 """
 
 from __future__ import annotations
@@ -38,14 +39,17 @@ def load(plan, tracking_uri: str, experiment: str):
     from pipelines.aggregate import finished_runs
 
     keys = {spec.key for spec in plan.jobs}
-    metrics = {}
+    metrics, run_ids = {}, {}
     for kind in ("evaluate", "detect", "train"):
         for run in finished_runs(tracking_uri, experiment, kind, keys):
             metrics[run.data.tags["config_hash"]] = run.data.metrics
+            run_ids[run.data.tags["config_hash"]] = run.info.run_id
     rows = []
     for row in plan.rows:
         evaluation, detect, train = (metrics.get(row[k] or "", {}) for k in ("evaluate", "detect", "train"))
         out = {k: row[k] for k in ("cell", "budget", "model", "seed", "scenario")}
+        for kind in ("evaluate", "detect"):  # the MLflow runs every number of the row comes from
+            out[f"{kind}_run"] = run_ids.get(row[kind] or "", "")
         out["experience_steps"] = train.get("train/experience_steps", math.nan)
         for name in ("collision_rate", "goal_rate", "uncertainty_sum_var"):
             out[name] = evaluation.get(f"eval/{name}", math.nan)

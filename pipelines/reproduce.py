@@ -316,6 +316,7 @@ def diagnosis_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
         by = study.diagnosis["by"]
         rows = diagnosis.load(plan, plan.settings["tracking_uri"], plan.settings["experiment"])
         hypothesis = name.removeprefix("diagnosis_")
+        rows.to_csv(folder / f"{hypothesis}_runs.csv", index=False)
         diagnosis.write(diagnosis.summarize(rows, by), by, study.diagnosis["title"], folder / hypothesis)
         frames[study.diagnosis["title"].split(":")[0]] = (rows, by)
         written.append(f"diagnosis/{hypothesis}.md")
