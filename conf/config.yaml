@@ -15,8 +15,8 @@ defaults:
   - _self_
 
 task: navigation   # navigation (train, then evaluate) or novelty_1d (the 1-D study)
-seed: 0            # training-session seed; sweep several with seed=range(20) or seed=0,3,5
-study: default     # one MLflow experiment per study
+seed: 0            # training-session seed; sweep several with 'seed=range(20)' or seed=0,3,5
+study: sweep       # the MLflow experiment (one per study); `make reproduce` names its own
 n_jobs: -1         # joblib workers for the sweep (-1: all cores), one torch thread each
 oversubscribe: false  # true lets n_jobs exceed the core count (else it is capped at the cores)
 max_jobs: 2000     # the sweep refuses more combinations than this (checked before any is composed)

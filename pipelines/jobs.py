@@ -283,10 +283,11 @@ def execute(spec: JobSpec) -> dict[str, Any]:
         try:
             from pipelines.runners import RUNNERS
 
+            started = time.perf_counter()
             result = RUNNERS[spec.kind](spec, tmp)
             result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
                       "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
-                      "code_version": spec.code, **result}  # fmt: skip
+                      "code_version": spec.code, "compute_s": time.perf_counter() - started, **result}  # fmt: skip
             result["files"] = {str(p.relative_to(tmp)): _sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()}
             result = json.loads(json.dumps(result, default=float))  # exactly what a reader will see
             result["checksum"] = _content_checksum(result)

@@ -1,6 +1,6 @@
 """Run every (model, seed, scenario) job of a sweep in parallel, cached and tracked.
 
-    python -m pipelines.sweep +scenario=all seed=range(20)
+    python -m pipelines.sweep +scenario=all 'seed=range(20)'
     python -m pipelines.sweep budget=smoke seed=0,1 model=aware,unaware scenario=noise,mask_pos n_jobs=2
 
 Hydra's sweep syntax (``range(...)``, ``a,b,c``, ``+scenario=all``) works without
@@ -10,6 +10,11 @@ Training sessions (one per model and seed, shared by all scenarios of that seed)
 run first, then the evaluations, each group in parallel with joblib. Results are
 cached (see ``pipelines.jobs``) and logged to MLflow by this process: one parent
 run for the sweep and one child run per job.
+
+With ``+scenario=all`` and no ``model=...``, the sweep runs both models (aware
+and unaware), as the paper's comparison does; it prints what it runs and its plan
+(jobs cached, to compute, a time estimate) before it starts. Ctrl-C stops it with
+one line saying what finished (cached) and the command that resumes it.
 """
 
 from __future__ import annotations
@@ -18,8 +23,11 @@ import contextlib
 import hashlib
 import itertools
 import json
+import multiprocessing
 import re
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +52,7 @@ from pipelines.jobs import JobSpec, detect_spec, evaluate_spec, execute_reportin
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130  # what a shell reports for a process ended by Ctrl-C (128 + SIGINT)
 
 
 class SweepFailed(RuntimeError):
@@ -98,7 +107,29 @@ def expand_overrides(overrides: list[str]) -> list[list[str]]:
         if override.key_or_group == "scenario":
             values = [s for v in values for s in (SCENARIOS if v == "all" else [v])]
         axes.append([f"{key}={v}" for v in values])
+    if _runs_both_models(parsed):
+        axes.append([f"model={m}" for m in DEFAULT_MODELS])
     return [list(combo) for combo in itertools.product(*axes)] if axes else [[]]
+
+
+#: The models a sweep over every scenario (``+scenario=all``) compares when no ``model=`` is given.
+DEFAULT_MODELS = ("aware", "unaware")
+
+
+def _runs_both_models(parsed) -> bool:
+    """True for ``+scenario=all`` with no model chosen: the paper's sweep, which compares both models."""
+    every_scenario = any(o.key_or_group == "scenario" and "all" in _values(o) for o in parsed)
+    model_chosen = any(o.key_or_group == "model" for o in parsed)
+    navigation = all(_values(o) == ["navigation"] for o in parsed if o.key_or_group == "task")
+    return every_scenario and not model_chosen and navigation
+
+
+def _values(override) -> list[str]:
+    return (
+        list(override.sweep_string_iterator())
+        if override.is_sweep_override()
+        else [override.get_value_element_as_str()]
+    )
 
 
 def plan(overrides: list[str], prepare: bool = True) -> Plan:
@@ -118,6 +149,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     detections: dict[str, JobSpec] = {}
     rows: list[dict[str, Any]] = []
     settings: dict[str, Any] = {}
+    budgets: set[str] = set()
     for combo in combos:
         cfg = compose_config(combo)
         task = task_of(cfg)
@@ -125,6 +157,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
             combo = [*combo, "+scenario=train"]  # a sweep without scenarios evaluates on the training distribution
             cfg = compose_config(combo)
         job = build_job(cfg)
+        budgets.add(str(cfg.budget.get("name", "custom")))
         current = {
             "study": str(cfg.study),
             "n_jobs": cfg.n_jobs,
@@ -170,6 +203,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     check_launcher(settings["launcher"], settings["tracking_uri"])
     if settings["launcher"]["name"] == "local":  # a Dask cluster runs one job per worker thread
         settings["n_jobs"] = effective_n_jobs(settings["n_jobs"], settings["oversubscribe"])
+    settings["budgets"] = sorted(budgets)  # the budget options of the sweep's jobs (tagged on its runs)
     checked = Plan(list(trains.values()), list(evaluations.values()), settings, list(detections.values()), rows)
     if prepare:
         prepare_outputs(checked)
@@ -248,63 +282,115 @@ class LauncherError(RuntimeError):
     """The launcher cannot run jobs (e.g. the Dask scheduler does not answer)."""
 
 
-def _tags(spec: JobSpec) -> dict[str, str]:
+def _tags(spec: JobSpec, budget: str) -> dict[str, str]:
+    """A child run's tags; ``budget`` (the sweep's) where the job's own config does not name one."""
+    budget = str((spec.resolved.get("budget") or {}).get("name", budget))
     if spec.kind == "novelty_1d":
-        return {"task": "novelty_1d", "seed": str(spec.job.seed)}
+        return {"task": "novelty_1d", "seed": str(spec.job.seed), "budget": budget}
     train = spec.job.train
     tags = {"model": spec.job.model, "seed": str(spec.job.seed), "layout": spec.job.layout,
             "pedestrian": spec.job.env.pedestrian, "lambda_var_start": f"{train.lambda_var_start:g}",
-            "lambda_var_end": f"{train.lambda_var_end:g}"}  # fmt: skip
+            "lambda_var_end": f"{train.lambda_var_end:g}", "budget": budget}  # fmt: skip
     if spec.kind == "evaluate":
         tags["scenario"] = str(spec.job.scenario)
     tags["cell"] = str(spec.resolved.get("cell", "default"))
     return tags
 
 
-def run(plan_: Plan, command: str = "") -> dict[str, Any]:
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) during a sweep: what finished is cached and logged; the parent run is marked KILLED."""
+
+    def __init__(self, finished: int, total: int, cache: Path) -> None:
+        self.finished, self.total, self.cache = finished, total, cache
+        super().__init__(f"{finished} of {total} jobs finished")
+
+    def line(self, resume: str) -> str:
+        return (f"interrupted: {self.finished} of {self.total} jobs finished and are cached in {self.cache} "
+                f"(and logged in MLflow); resume with: {resume}")  # fmt: skip
+
+
+def run(plan_: Plan, command: str = "", label: str | None = None) -> dict[str, Any]:
     """Execute a checked plan; return the parent run id and every job's result, in plan order.
 
     A job that raises is logged as a FAILED run, the jobs that do not depend on it
-    still run, and :class:`SweepFailed` is raised at the end.
+    still run, and :class:`SweepFailed` is raised at the end. Ctrl-C raises
+    :class:`SweepInterrupted`. The parent run is RUNNING while the sweep runs, and
+    ends FINISHED, FAILED or KILLED.
     """
     from tqdm.auto import tqdm
 
+    from pipelines.progress import is_cached
     from pipelines.tracking import Tracker
 
     s = plan_.settings
+    budgets = ",".join(s.get("budgets", []))
     tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=s["cache"])
     parent = tracker.parent_run(plan_.sweep_hash, f"sweep {command}".strip(),
-                                {"command": command[:500], "jobs": str(len(plan_.jobs))})  # fmt: skip
+                                {"command": command[:500], "jobs": str(len(plan_.jobs))},
+                                {"budget": budgets})  # fmt: skip
     results: dict[str, dict[str, Any]] = {}
     failures: list[dict[str, Any]] = []
-    bar = tqdm(total=len(plan_.jobs), desc="sweep", unit="job", disable=not s["progress"])
+    # One line per sweep; its total is the jobs to compute, so that its rate (and ETA) is that of computed jobs.
+    todo = {spec.key for spec in plan_.jobs if not is_cached(spec)}
+    bar = tqdm(total=len(todo), desc=label or s["study"], unit="job", disable=not s["progress"], dynamic_ncols=True,
+               postfix=f"{len(plan_.jobs) - len(todo)} cached")  # fmt: skip
     started = time.perf_counter()
     failed_keys: set[str] = set()
     skipped: list[JobSpec] = []
-    with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
-        # Trainings before the evaluations and detections that read them.
-        for group in (plan_.trains, plan_.evaluations + plan_.detections):
-            _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, bar)
-    bar.close()
+    status = "FAILED"
+    try:
+        with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
+            # Trainings before the evaluations and detections that read them.
+            for group in (plan_.trains, plan_.evaluations + plan_.detections):
+                _run_group(
+                    group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, (bar, todo), budgets
+                )
+        status = "FAILED" if failures else "FINISHED"
+    except KeyboardInterrupt:
+        status = "KILLED"
+        raise SweepInterrupted(len(results), len(plan_.jobs), s["cache"]) from None
+    finally:
+        bar.close()
+        wall = time.perf_counter() - started
+        computed = sum(not r.get("cached", False) for r in results.values())
+        note = (f"{status.lower()}: {len(results)} of {len(plan_.jobs)} jobs finished ({computed} computed, the rest "
+                f"from the cache) in {wall:.0f} s; budget {budgets}; `{command}`")  # fmt: skip
+        with contextlib.suppress(Exception):  # a failing store is reported by the caller, not hidden by this
+            tracker.close_parent(parent, status, note)
     ordered = [results[spec.key] for spec in plan_.jobs if spec.key in results]
-    outcome = {"parent_run_id": parent, "results": ordered, "wall_time_s": time.perf_counter() - started,
+    outcome = {"parent_run_id": parent, "results": ordered, "wall_time_s": wall,
                "skipped": [spec.label for spec in skipped]}  # fmt: skip
     if failures:
         raise SweepFailed(failures, outcome)
     return outcome
 
 
-def _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, bar) -> None:
-    """Run one group of independent jobs (skipping those whose upstream failed) and log each as it ends."""
+def _execute_in_worker(spec: JobSpec) -> dict[str, Any]:
+    """:func:`execute_reporting`; in a worker process, Ctrl-C is left to the sweep's process, which stops the workers.
+
+    A terminal's Ctrl-C reaches every process of its group; workers that ignore it
+    print no traceback of their own.
+    """
+    if multiprocessing.parent_process() is not None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return execute_reporting(spec)
+
+
+def _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, progress, budget) -> None:
+    """Run one group of independent jobs (skipping those whose upstream failed) and log each as it ends.
+
+    ``progress`` is the bar and the keys it counts (the jobs that were not cached when the sweep began).
+    """
+    bar, todo = progress
     from joblib import Parallel, delayed
 
     runnable = [spec for spec in group if not failed_keys.intersection(spec.upstream)]
     skipped += [spec for spec in group if failed_keys.intersection(spec.upstream)]
     by_key = {spec.key: spec for spec in runnable}
     parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
-    for result in parallel(delayed(execute_reporting)(spec) for spec in runnable):
+    for result in parallel(delayed(_execute_in_worker)(spec) for spec in runnable):
         spec = by_key[result["key"]]
-        result["tags"] = _tags(spec)
+        result["tags"] = _tags(spec, budget)
         if result.get("failed"):
             result["run_id"] = tracker.log_failure(result, parent, result["tags"])
             failures.append(result)
@@ -312,16 +398,31 @@ def _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, s
         else:
             result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
             results[result["key"]] = result
-        bar.update(1)
+        if spec.key not in todo:
+            continue
+        if result.get("cached"):  # computed meanwhile by another sweep: not this bar's work
+            bar.total -= 1
+            bar.refresh()
+        else:
+            bar.update(1)
 
 
-def run_reporting(plan_: Plan, command: str) -> tuple[int, dict[str, Any] | None]:
-    """:func:`run` for the command lines: (exit code, outcome), with failures printed as one clear message."""
+def run_reporting(plan_: Plan, command: str, resume: str | None = None,
+                  label: str | None = None) -> tuple[int, dict[str, Any] | None]:  # fmt: skip
+    """:func:`run` for the command lines: (exit code, outcome), with failures printed as one clear message.
+
+    ``resume`` is the command that resumes an interrupted run (default: this sweep's).
+    """
     from joblib.externals.loky.process_executor import TerminatedWorkerError
     from mlflow.exceptions import MlflowException
 
+    from pipelines.progress import shell_command
+
     try:
-        return 0, run(plan_, command)
+        return 0, run(plan_, command, label)
+    except SweepInterrupted as err:
+        print(err.line(resume or shell_command("pipelines.sweep", command.split())), file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED, None
     except SweepFailed as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_FAILED, None
@@ -342,14 +443,23 @@ HELP = """\
 usage: python -m pipelines.sweep [KEY=VALUE ...]
 
 Runs the (model, seed, scenario) jobs of a sweep in parallel, cached and tracked in MLflow.
-Hydra sweep syntax works without --multirun: seed=range(20), seed=0,3,5, model=aware,unaware,
-scenario=noise,mask_pos, +scenario=all (the five scenarios).
+Options are key=value overrides (budget=quick, not --budget quick). Hydra sweep syntax works
+without --multirun: 'seed=range(20)' (quoted: the parentheses are shell syntax), seed=0,3,5,
+model=aware,unaware, scenario=noise,mask_pos, +scenario=all (the five scenarios).
+
+Defaults: budget={budget} (the paper's training length: hours for a full sweep; budget=quick
+takes minutes, budget=smoke is for tests), model={model}, scenario train, seed 0, MLflow
+experiment '{study}' (study=NAME names another). With +scenario=all and no model=..., both
+models run (model=aware,unaware), as in the paper's comparison. For example:
+
+  python -m pipelines.sweep +scenario=all 'seed=range(20)'         # the paper's sweep
+  python -m pipelines.sweep budget=smoke +scenario=all seed=0,1    # the whole pipeline, small
 
 Config groups (choose an option with group=option):
 {groups}
 Top-level keys: seed (session seed), study (MLflow experiment), n_jobs (-1: all cores),
-progress (true/false). Any key of the composed config below can be overridden, e.g.
-env.dt=0.2 model.ensemble.keep_prob=0.8 budget.eval_episodes=100 paths.cache=/tmp/cache.
+progress (true/false: the progress bars). Any key of the composed config below can be overridden,
+e.g. env.dt=0.2 model.ensemble.keep_prob=0.8 budget.eval_episodes=100 paths.cache=/tmp/cache.
 
 The composed default config:
 {config}"""
@@ -363,22 +473,36 @@ def help_text() -> str:
         options = group_options(group)
         lines.append(f"  {group:<11} {', '.join(options)}")
     cfg = compose_config(["+scenario=train"])
-    return HELP.format(groups="\n".join(lines), config=OmegaConf.to_yaml(cfg))
+    return HELP.format(groups="\n".join(lines), config=OmegaConf.to_yaml(cfg), budget=cfg.budget.get("name", "?"),
+                       model=cfg.model.name, study=cfg.study)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pipelines.progress import check_override_syntax, plan_lines, shell_command
+
     args = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in args):
         print(help_text())
         return 0
     if "--multirun" in args or "-m" in args:
         args = [a for a in args if a not in ("--multirun", "-m")]  # sweeping is this driver's job anyway
+    flags = check_override_syntax(args, "python -m pipelines.sweep")
+    if flags is not None:
+        print(f"error: {flags}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    resume = shell_command("pipelines.sweep", args)
     try:
+        print("sweep: planning (composing and checking every job before any runs)", flush=True)
         checked = plan(args)
+        for line in plan_lines("sweep", checked):
+            print(line, flush=True)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    code, outcome = run_reporting(checked, " ".join(args))
+    except KeyboardInterrupt:
+        print(f"interrupted while planning: no job ran; start again with: {resume}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    code, outcome = run_reporting(checked, " ".join(args), resume=resume)
     if outcome is None:
         return code
     fresh = sum(not r["cached"] for r in outcome["results"])

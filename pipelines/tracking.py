@@ -205,24 +205,40 @@ class Tracker:
     def _owner_tags(self) -> dict[str, str]:
         return {"safenav.host": _HOST, "safenav.pid": str(os.getpid())}
 
-    def parent_run(self, sweep_hash: str, name: str, params: dict[str, str]) -> str:
-        """The sweep's parent run: found by its hash, or created."""
+    def parent_run(self, sweep_hash: str, name: str, params: dict[str, str], tags: dict[str, str] | None = None) -> str:
+        """The sweep's parent run, RUNNING until :meth:`close_parent`: found by its hash and reopened, or created.
+
+        A sweep run again (after it finished, was interrupted or failed) reopens the
+        same parent run, so all of a sweep's child runs sit under one parent. A parent
+        that another live process has open is left to it; this sweep makes its own.
+        """
         with self._lock(f"run-{sweep_hash}"):
-            existing = self.find(sweep_hash)
-            if existing is not None:
-                return existing
-            return self._retry(self._create_parent, sweep_hash, name, params)
+            return self._retry(self._open_parent, sweep_hash, name, params, tags or {})
 
-    def _create_parent(self, sweep_hash: str, name: str, params: dict[str, str]) -> str:
-        from mlflow.entities import Param
+    def _open_parent(self, sweep_hash: str, name: str, params: dict[str, str], tags: dict[str, str]) -> str:
+        from mlflow.entities import Param, RunStatus, RunTag
 
-        self.find(sweep_hash)  # a retry after a locked store: drop the half-made run
+        runs = self._retry(self.client.search_runs, [self.experiment_id], max_results=100,
+                           filter_string=f"tags.config_hash = '{sweep_hash}' and tags.kind = 'sweep'")  # fmt: skip
+        free = [r for r in runs if r.info.status != "RUNNING" or _owner_is_gone(r)]
+        free.sort(key=lambda r: (r.info.status != "FINISHED", -r.info.start_time))  # a finished one first
+        if free:
+            run_id = free[0].info.run_id
+            fresh = {"git_commit": self.commit, **tags, **self._owner_tags()}
+            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in fresh.items()])
+            self.client.update_run(run_id, status=RunStatus.to_string(RunStatus.RUNNING))
+            return run_id
         run = self.client.create_run(self.experiment_id, run_name=name,
                                      tags={"config_hash": sweep_hash, "kind": "sweep", "git_commit": self.commit,
-                                           **self._owner_tags()})  # fmt: skip
+                                           **tags, **self._owner_tags()})  # fmt: skip
         self.client.log_batch(run.info.run_id, params=[Param(k, v) for k, v in params.items()])
-        self.client.set_terminated(run.info.run_id)
         return run.info.run_id
+
+    def close_parent(self, run_id: str, status: str = "FINISHED", note: str | None = None) -> None:
+        """End a parent run as FINISHED, FAILED or KILLED (MLflow's RunStatus names), with ``note`` as its description."""
+        if note is not None:
+            self._retry(self.client.set_tag, run_id, "mlflow.note.content", note)
+        self._retry(self.client.set_terminated, run_id, status=status)
 
     def log_job(self, result: dict[str, Any], job_dir: Path, parent_id: str | None, tags: dict[str, str]) -> str:
         """One child run for a job result, unless a finished run with its hash exists; return the run id."""
@@ -270,10 +286,15 @@ class Tracker:
                     **self._owner_tags()}  # fmt: skip
         if parent_id is not None:
             all_tags["mlflow.parentRunId"] = parent_id
+        if result.get("compute_s") is not None:
+            all_tags["mlflow.note.content"] = (f"{result['label']}: computed in {result['compute_s']:.1f} s (the job's "
+                                               "wall time; the run's own duration is only the time to log it)")  # fmt: skip
         run = self.client.create_run(self.experiment_id, run_name=result["label"], tags=all_tags)
         run_id = run.info.run_id
         params = flatten(result.get("resolved") or result["config"])
         metrics = [Metric(k, float(v), 0, 0) for k, v in result.get("metrics", {}).items()]
+        if result.get("compute_s") is not None:  # the job's own wall time; the run's duration is logging time
+            metrics.append(Metric("job/compute_s", float(result["compute_s"]), 0, 0))
         for name, values in result.get("series", {}).items():
             metrics += [Metric(name, float(v), 0, step) for step, v in enumerate(values)]
         param_list = [Param(k, v) for k, v in params.items()]

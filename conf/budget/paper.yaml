@@ -1,3 +1,4 @@
+name: paper   # the budget's name, tagged on every MLflow run (budget=...)
 # The paper's counts: 50 evaluation episodes per scenario and seed; the full training length.
 num_cycles: 40
 episodes_per_cycle: 256
