@@ -51,11 +51,11 @@ BUDGET ?= paper
 # Seeds of the Table 1 study; empty: the study file's count for the budget (20 at paper).
 SEEDS ?=
 
-reproduce: $(STAMP) $(GA3C_CONVERTED) ## The paper's Table 1, figures and claims into results/ (hours at BUDGET=paper; BUDGET=quick for minutes)
-	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
-	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS))
+# reproduce checks its arguments (BUDGET, SEEDS) before it draws docs/episode.png or runs anything.
+reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (hours), results/<budget>/ otherwise
+	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) --demo docs/episode.png
 
-sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 seeds x 5 scenarios, under a minute)
+sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 models x 2 seeds x 5 scenarios; minutes)
 	$(BIN)/python -m pipelines.sweep budget=smoke +scenario=all seed=0,1 study=smoke
 
 ui: $(STAMP) ## Serve the MLflow UI for this project's store on http://127.0.0.1:5000
@@ -64,7 +64,7 @@ ui: $(STAMP) ## Serve the MLflow UI for this project's store on http://127.0.0.1
 demo: $(STAMP) ## Draw one episode of the environment to docs/episode.png
 	$(BIN)/python -m pipelines.demo_episode --out docs/episode.png
 
-test: $(TEST_STAMP) $(GA3C_CONVERTED) ## Run the fast test suite (under 10 minutes on 2 cores)
+test: $(TEST_STAMP) $(GA3C_CONVERTED) ## Run the fast test suite (about 10 min on 2 busy cores, see README)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
 
 test-all: $(TEST_STAMP) $(GA3C_CONVERTED) ## Run every test, the slow ones too

@@ -71,8 +71,9 @@ def load_runs(uri: str, experiment: str, keys: set[str] | None = None):
             "config_hash": run.data.tags.get("config_hash"),
         }
         row.update({m: run.data.metrics.get(f"eval/{m}", math.nan) for m in METRICS})
+        row["budget"] = run.data.tags.get("budget", "unknown")  # runs logged before the budget tag: unknown
         rows.append(row)
-    return pd.DataFrame(rows, columns=["run_id", "model", "seed", "scenario", "config_hash", *METRICS])
+    return pd.DataFrame(rows, columns=["run_id", "model", "seed", "scenario", "config_hash", *METRICS, "budget"])
 
 
 def load_training_curves(uri: str, experiment: str, keys: set[str] | None = None):
@@ -105,7 +106,8 @@ def load_novelty_1d(uri: str, experiment: str, keys: set[str] | None = None):
     for run in finished_runs(uri, experiment, "novelty_1d", keys):
         seed = int(run.data.tags.get("seed", -1))
         rows.append({"run_id": run.info.run_id, "seed": seed,
-                     **{k.removeprefix("novelty_1d/"): v for k, v in run.data.metrics.items()}})  # fmt: skip
+                     **{k.removeprefix("novelty_1d/"): v for k, v in run.data.metrics.items()
+                        if k.startswith("novelty_1d/")}})  # fmt: skip
         local = mlflow.artifacts.download_artifacts(run_id=run.info.run_id, artifact_path="curves.npz",
                                                     tracking_uri=uri)  # fmt: skip
         with np.load(local) as data:
@@ -114,13 +116,13 @@ def load_novelty_1d(uri: str, experiment: str, keys: set[str] | None = None):
 
 
 def summarize(runs):
-    """Mean, std, n and 95 % CI half-width (normal approximation) over seeds, per model and scenario."""
+    """Mean, std, n and 95 % CI half-width (normal approximation) over seeds, per budget, model and scenario."""
     import pandas as pd
 
-    grouped = runs.groupby(["model", "scenario"])
+    grouped = runs.groupby(["budget", "model", "scenario"])
     out = []
-    for (model, scenario), group in grouped:
-        row = {"model": model, "scenario": scenario, "seeds": group["seed"].nunique()}
+    for (budget, model, scenario), group in grouped:
+        row = {"budget": budget, "model": model, "scenario": scenario, "seeds": group["seed"].nunique()}
         for metric in METRICS:
             values = group[metric].dropna()
             mean, std = values.mean(), values.std(ddof=1) if len(values) > 1 else math.nan
@@ -131,10 +133,23 @@ def summarize(runs):
     return pd.DataFrame(out)
 
 
+def stamp_of(runs) -> str:
+    """The budget(s) and seed count of evaluation runs, for a table or a figure title ("budget smoke, 2 seeds")."""
+    budgets = sorted({str(b) for b in runs["budget"]})
+    seeds = runs["seed"].nunique()
+    return f"budget{'s' if len(budgets) > 1 else ''} {', '.join(budgets)}, {seeds} seed{'s' if seeds != 1 else ''}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     from mlflow.exceptions import MlflowException
 
+    from pipelines.progress import check_override_syntax
+
+    flags = check_override_syntax(args, "python -m pipelines.aggregate")
+    if flags is not None:
+        print(f"error: {flags}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         cfg = compose_config(args)
         out = check_results_location(cfg)  # the study's name, and its folder, before anything is read or made
@@ -159,10 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
     summary = summarize(runs)
     summary.to_csv(out / "summary.csv", index=False)
-    (out / "summary.md").write_text(summary.to_markdown(index=False, floatfmt=".4g") + "\n")
+    stamp = stamp_of(runs)
+    (out / "summary.md").write_text(f"Experiment `{cfg.tracking.experiment}`: {stamp}.\n\n"
+                                    + summary.to_markdown(index=False, floatfmt=".4g") + "\n")  # fmt: skip
     from pipelines.paper_results import plot_collisions  # the same two-panel figure as make reproduce's
 
-    plot_collisions(runs, out / "collisions.png")
+    plot_collisions(runs, out / "collisions.png", stamp)
     print(f"{len(runs)} evaluation runs -> {out}/summary.csv, summary.md, runs.csv, collisions.png")
     return 0
 

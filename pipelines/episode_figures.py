@@ -1,9 +1,10 @@
 """The paper's single-episode figures (Figs. 3 and 4) from trained ensembles.
 
-``draw(aware, unaware, env_config, weights, out)`` searches up to ``SEARCH``
-noisy episodes (seeds 0, 1, ...) for the first one in which the unaware agent
-collides and the aware one does not (the paper's illustrative case; if there is
-none, the first episode where their outcomes differ, else episode 0), then writes:
+``draw(aware, unaware, env_config, weights, out)`` picks one of ``SEARCH`` noisy
+episodes (seeds 0, 1, ...) by :data:`RULE`: the first in which the unaware agent
+collides and the aware one does not (the paper's illustrative case); if there is
+none, the first where their outcomes differ; if the outcomes never differ, the one
+where the two robots' paths lie farthest apart. Then it writes:
 
 - ``regional_uncertainty.png``: the aware agent's 11 primitives at the step of its
   largest summed variance, each drawn as a ray coloured by Var(P_coll), with the
@@ -11,7 +12,7 @@ none, the first episode where their outcomes differ, else episode 0), then write
 - ``trajectories.png``: the aware and the unaware agent's full trajectories in
   that episode, side by side.
 
-The chosen seed and rule are written into the figures' titles.
+The rule, which of its cases applied, and the seed are written into the figures' titles.
 """
 
 from __future__ import annotations
@@ -30,6 +31,16 @@ from safenav.render import EpisodeRecord, plot_episode
 from safenav.sim import EnvConfig
 
 SEARCH = 50
+RULE = (f"of noisy episodes 0-{SEARCH - 1}: the first where only the unaware agent collides, else the first where "
+        "the outcomes differ, else the one where the two paths lie farthest apart")  # fmt: skip
+
+
+def path_gap(a: EpisodeRecord, b: EpisodeRecord) -> float:
+    """The largest distance (m) between the two robots at the same step (a finished one stays where it ended)."""
+    n = max(len(a.robot_position), len(b.robot_position))
+    pa, pb = (np.concatenate([r.robot_position, np.repeat(r.robot_position[-1:], n - len(r.robot_position), 0)])
+              for r in (a, b))  # fmt: skip
+    return float(np.linalg.norm(pa - pb, axis=1).max())
 
 
 def run_episode(ensemble, weights: CostWeights, env_config: EnvConfig, seed: int) -> tuple[EpisodeRecord, list[dict]]:
@@ -61,6 +72,7 @@ def run_episode(ensemble, weights: CostWeights, env_config: EnvConfig, seed: int
 
 def _choose(aware, unaware, weights_aware, weights_unaware, env_config):
     first_differs = None
+    farthest = (-1.0, 0)
     for seed in range(SEARCH):
         a, a_steps = run_episode(aware, weights_aware, env_config, seed)
         u, u_steps = run_episode(unaware, weights_unaware, env_config, seed)
@@ -74,15 +86,18 @@ def _choose(aware, unaware, weights_aware, weights_unaware, env_config):
             )
         if first_differs is None and (a.collision, a.goal_reached) != (u.collision, u.goal_reached):
             first_differs = (seed, a, a_steps, u)
+        farthest = max(farthest, (path_gap(a, u), -seed))  # the earliest of equal gaps
     if first_differs is not None:
         seed, a, a_steps, u = first_differs
         return seed, "no episode where only the unaware agent collides: first where outcomes differ", a, a_steps, u
-    a, a_steps = run_episode(aware, weights_aware, env_config, 0)
-    u, _ = run_episode(unaware, weights_unaware, env_config, 0)
-    return 0, f"outcomes never differ in {SEARCH} episodes: episode 0", a, a_steps, u
+    gap, seed = farthest[0], -farthest[1]
+    a, a_steps = run_episode(aware, weights_aware, env_config, seed)
+    u, _ = run_episode(unaware, weights_unaware, env_config, seed)
+    return seed, f"outcomes never differ: the paths lie farthest apart here ({gap:.2f} m)", a, a_steps, u
 
 
-def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path) -> dict:
+def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path, stamp: str = "") -> dict:
+    """Both figures into ``out``; ``stamp`` (budget, sessions) goes into their titles. Returns the choice made."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,8 +131,8 @@ def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"Regional uncertainty, aware agent, noisy observations\nseed {seed}, step {k} (largest summed variance)",
-                 fontsize=10)  # fmt: skip
+    ax.set_title(f"Regional uncertainty, aware agent, noisy observations\nseed {seed}, step {k} (largest summed variance)"
+                 + (f"\n{stamp}" if stamp else ""), fontsize=10)  # fmt: skip
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     fig.savefig(out / "regional_uncertainty.png", dpi=110)
@@ -126,7 +141,8 @@ def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path)
     for ax, record, name in ((axes[0], a, "aware"), (axes[1], u, "unaware (lambda_v = 0)")):
         outcome = "collision" if record.collision else "goal" if record.goal_reached else "timeout"
         plot_episode(record, ax=ax, title=f"{name}: {outcome} after {record.num_steps * record.dt:.1f} s")
-    fig.suptitle(f"The same noisy episode (seed {seed}): {rule}", fontsize=10)
+    fig.suptitle(f"The same noisy episode, seed {seed}: {rule}\nchosen by this rule, {RULE}"
+                 + (f"\n{stamp}" if stamp else ""), fontsize=9)  # fmt: skip
     fig.tight_layout()
     fig.savefig(out / "trajectories.png", dpi=100)
     plt.close(fig)

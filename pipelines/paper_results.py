@@ -7,8 +7,12 @@
   seeds, 95 % CI) beside the paper's value;
 - ``collisions.png``: collision rate per scenario, aware vs unaware, 95 % CIs
   over seeds, and time to goal;
-- ``claims.md``: each claim on one line with the paper's figure, ours, and PASS
-  or FAIL by the rule stated on the line. A FAIL is reported as it is.
+- ``claims.md``: each claim on one line with the paper's figure, ours, the seeds
+  behind it, the rule it passes by ("passes when: ..."), and the verdict: PASS or
+  FAIL, or "not enough seeds" below :data:`MIN_SEEDS`. A FAIL is reported as it is.
+
+Every table, the claims file and every figure title states the budget and the
+seed count it was made from.
 
 ``runs`` is the table of :func:`pipelines.aggregate.load_runs` (one row per
 evaluation run); ``local_minima`` that of :func:`pipelines.aggregate.load_training_curves`
@@ -36,6 +40,8 @@ PAPER_TABLE1 = {
 SCENARIO_NAMES = {"train": "Training", "noise": "Added noise", "dropped": "Dropped observations",
                   "mask_vel": "Masked vel. info.", "mask_pos": "Masked pos. info."}  # fmt: skip
 NOVEL = ("noise", "dropped", "mask_vel", "mask_pos")
+#: Fewer seeds (sessions) than this behind a claim and it gets no verdict: "not enough seeds".
+MIN_SEEDS = 5
 
 
 def mean_ci(values) -> tuple[float, float, float, int]:
@@ -69,8 +75,8 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
 
 
-def write_table1(table, out: Path) -> None:
-    table.to_csv(out / "table1.csv", index=False)
+def write_table1(table, out: Path, budget: str = "unknown") -> None:
+    table.assign(budget=budget).to_csv(out / "table1.csv", index=False)
     lines = ["| | " + " | ".join(table["name"]) + " |", "|---|" + "---|" * len(table)]
     lines.append("| ours: E(Var(P_coll)) mean (std) | " + " | ".join(
         f"{_fmt(r.ours_mean)} ({_fmt(r.ours_std, 2)})" for r in table.itertuples()) + " |")  # fmt: skip
@@ -88,10 +94,11 @@ def write_table1(table, out: Path) -> None:
     )
     seeds = int(table["seeds"].min())
     (out / "table1.md").write_text(
-        f"Per-step sum over the 11 primitives of Var(P_coll), aware model, mean (std) over {seeds} seeds.\n\n"
+        f"Per-step sum over the 11 primitives of Var(P_coll), aware model, budget `{budget}`, mean (std) over "
+        f"{seeds} seeds.\n\n"
         + "\n".join(lines) + "\n"
     )  # fmt: skip
-    tex = ["\\begin{tabular}{l" + "c" * len(table) + "}", "\\hline",
+    tex = [f"% budget {budget}, {seeds} seeds", "\\begin{tabular}{l" + "c" * len(table) + "}", "\\hline",
            " & " + " & ".join(table["name"]) + " \\\\ \\hline",
            "Ours & " + " & ".join(f"{_fmt(r.ours_mean)} ({_fmt(r.ours_std, 2)})" for r in table.itertuples()) + " \\\\",
            "Paper & " + " & ".join(f"{r.paper_mean:g} ({r.paper_std:g})" for r in table.itertuples()) + " \\\\ \\hline",
@@ -99,7 +106,9 @@ def write_table1(table, out: Path) -> None:
     (out / "table1.tex").write_text("\n".join(tex) + "\n")
 
 
-def plot_collisions(runs, path: Path) -> None:
+def plot_collisions(runs, path: Path, stamp: str = "") -> None:
+    """Collision rate and time to goal per scenario and model (95 % CIs over seeds), each bar labelled with its
+    value, so that a bar of height zero still shows; ``stamp`` (budget and seeds) goes into the title."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,34 +126,47 @@ def plot_collisions(runs, path: Path) -> None:
     for ax, (y, ylabel, title) in zip(axes, panels, strict=True):
         sns.barplot(data=runs, x="scenario", y=y, hue="model", order=order, hue_order=hue_order,
                     errorbar=("ci", 95), seed=0, ax=ax)  # fmt: skip
+        for bars in ax.containers:
+            ax.bar_label(bars, labels=["" if np.isnan(v) else f"{v:.2g}" for v in bars.datavalues], fontsize=7,
+                         padding=2)  # fmt: skip
         ax.set_ylabel(ylabel)
         ax.set_title(title)
     for ax in axes:
         ax.set_xlabel("test scenario")
+    if stamp:
+        fig.suptitle(stamp)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+def verdict(ok: bool | None, seeds: int) -> str:
+    """PASS or FAIL; "not enough seeds" below :data:`MIN_SEEDS`; "n/a" when the rule cannot be applied."""
+    if seeds < MIN_SEEDS:
+        return f"not enough seeds ({seeds} < {MIN_SEEDS})"
+    return "n/a" if ok is None else ("PASS" if ok else "FAIL")
+
+
 def claims(runs, table, local_minima=None, novelty_1d=None) -> list[str]:
-    """One line per claim: claim | paper | ours | PASS/FAIL (rule)."""
+    """One row per claim: claim | paper | ours | seeds | passes when | verdict."""
     lines = []
 
-    def verdict(ok: bool | None) -> str:
-        return "n/a" if ok is None else ("PASS" if ok else "FAIL")
+    def row(claim: str, paper: str, ours: str, seeds: int, rule: str, ok: bool | None) -> None:
+        lines.append(f"| {claim} | {paper} | {ours} | {seeds} | {rule} | {verdict(ok, seeds)} |")
 
     t = {r.scenario: r for r in table.itertuples()}
     train = t["train"]
     for s in NOVEL:
         r = t[s]
         ok = None if math.isnan(r.ours_ci95) else (r.ours_mean - r.ours_ci95 > train.ours_mean + train.ours_ci95)
-        lines.append(f"| {SCENARIO_NAMES[s]} raises uncertainty over training | {r.paper_mean:g} vs 0.363 | "
-                     f"{_fmt(r.ours_mean)} ± {_fmt(r.ours_ci95, 2)} vs {_fmt(train.ours_mean)} ± {_fmt(train.ours_ci95, 2)} | "
-                     f"{verdict(ok)} (95 % CIs disjoint, novel above) |")  # fmt: skip
+        row(f"{SCENARIO_NAMES[s]} raises uncertainty over training", f"{r.paper_mean:g} vs 0.363",
+            f"{_fmt(r.ours_mean)} ± {_fmt(r.ours_ci95, 2)} vs {_fmt(train.ours_mean)} ± {_fmt(train.ours_ci95, 2)}",
+            min(r.seeds, train.seeds), "its 95 % CI lies wholly above training's", ok)  # fmt: skip
     paper_order = sorted(NOVEL, key=lambda s: PAPER_TABLE1[s][0])
     ours_order = sorted(NOVEL, key=lambda s: t[s].ours_mean)
-    lines.append(f"| Ordering of the novel scenarios by uncertainty | {' < '.join(paper_order)} | "
-                 f"{' < '.join(ours_order)} | {verdict(ours_order == paper_order)} (same order) |")  # fmt: skip
+    row("Ordering of the novel scenarios by uncertainty", " < ".join(paper_order), " < ".join(ours_order),
+        min(t[s].seeds for s in NOVEL), "our means rank the four scenarios as the paper's do",
+        ours_order == paper_order)  # fmt: skip
     for s in ("noise", "mask_pos", "mask_vel", "train", "dropped"):
         stats = {}
         for model in ("aware", "unaware"):
@@ -154,40 +176,43 @@ def claims(runs, table, local_minima=None, novelty_1d=None) -> list[str]:
         ours = f"aware {_fmt(am)} ± {_fmt(aci, 2)} vs unaware {_fmt(um)} ± {_fmt(uci, 2)}"
         if s in ("noise", "mask_pos", "mask_vel"):
             ok = None if an < 2 or un < 2 else am + aci < um - uci
-            lines.append(f"| Aware collides less than unaware under {SCENARIO_NAMES[s].lower()} | fewer (Fig. 5) | "
-                         f"{ours} | {verdict(ok)} (95 % CIs disjoint, aware below) |")  # fmt: skip
+            row(f"Aware collides less than unaware under {SCENARIO_NAMES[s].lower()}", "fewer (Fig. 5)", ours,
+                min(an, un), "aware's 95 % CI lies wholly below unaware's", ok)  # fmt: skip
         else:
             ok = None if an < 2 or un < 2 else abs(am - um) <= max(aci, uci)
-            lines.append(f"| Aware and unaware collide similarly on {SCENARIO_NAMES[s].lower()} | similar (Fig. 5) | "
-                         f"{ours} | {verdict(ok)} (means within one CI half-width) |")  # fmt: skip
+            row(f"Aware and unaware collide similarly on {SCENARIO_NAMES[s].lower()}", "similar (Fig. 5)", ours,
+                min(an, un), "the means differ by at most the larger 95 % CI half-width", ok)  # fmt: skip
     sel = runs[runs["scenario"] == "dropped"]
     at = mean_ci(sel.loc[sel["model"] == "aware", "time_to_goal"])
     ut = mean_ci(sel.loc[sel["model"] == "unaware", "time_to_goal"])
     ok = None if at[3] < 2 or ut[3] < 2 else ut[0] > at[0]
-    lines.append(f"| With dropped observations the unaware agent takes longer to reach the goal | longer (text) | "
-                 f"aware {_fmt(at[0])} s vs unaware {_fmt(ut[0])} s | {verdict(ok)} (unaware mean above aware) |")  # fmt: skip
+    row("With dropped observations the unaware agent takes longer to reach the goal", "longer (text)",
+        f"aware {_fmt(at[0])} s vs unaware {_fmt(ut[0])} s", min(at[3], ut[3]),
+        "unaware's mean time to goal is above aware's", ok)  # fmt: skip
     if local_minima is not None and not local_minima.empty:
         s = local_minima_summary(local_minima)
         c, i = s[("challenging", "constant")], s[("challenging", "increasing")]
         ok = None if math.isnan(c[2]) or math.isnan(i[2]) else i[0] + i[2] < c[0] - c[2]
-        lines.append(f"| Challenging case: increasing lambda_v ends with fewer collisions than constant | ~80 % vs lower (Fig. 6) | "
-                     f"constant {_fmt(c[0])} ± {_fmt(c[2], 2)} vs increasing {_fmt(i[0])} ± {_fmt(i[2], 2)} | "
-                     f"{verdict(ok)} (95 % CIs disjoint, increasing below) |")  # fmt: skip
+        row("Challenging case: increasing lambda_v ends with fewer collisions than constant",
+            "~80 % vs lower (Fig. 6)", f"constant {_fmt(c[0])} ± {_fmt(c[2], 2)} vs increasing {_fmt(i[0])} ± "
+            f"{_fmt(i[2], 2)}", min(c[3], i[3]), "increasing's 95 % CI of the final collision rate lies wholly "
+            "below constant's", ok)  # fmt: skip
         e1, e2 = s[("easy", "constant")], s[("easy", "increasing")]
-        ok = max(e1[0], e2[0]) < 0.05
-        lines.append(f"| Easy case: both schedules end near zero collisions | near zero (Fig. 6) | "
-                     f"constant {_fmt(e1[0])} ± {_fmt(e1[2], 2)}, increasing {_fmt(e2[0])} ± {_fmt(e2[2], 2)} | "
-                     f"{verdict(ok)} (both final means < 5 %) |")  # fmt: skip
+        row("Easy case: both schedules end near zero collisions", "near zero (Fig. 6)",
+            f"constant {_fmt(e1[0])} ± {_fmt(e1[2], 2)}, increasing {_fmt(e2[0])} ± {_fmt(e2[2], 2)}",
+            min(e1[3], e2[3]), "both schedules' mean final collision rates are below 5 %",
+            max(e1[0], e2[0]) < 0.05)  # fmt: skip
     if novelty_1d is not None and not novelty_1d.empty:
         nv, tv = mean_ci(novelty_1d["novel_mean_variance"]), mean_ci(novelty_1d["train_mean_variance"])
         ok = None if nv[3] < 2 else nv[0] - nv[2] > 2 * (tv[0] + tv[2])
-        lines.append(f"| 1-D: novel obstacles get higher uncertainty | higher (Fig. 2) | {_fmt(nv[0])} ± {_fmt(nv[2], 2)} vs "
-                     f"{_fmt(tv[0])} ± {_fmt(tv[2], 2)} | {verdict(ok)} (novel CI above 2x the training CI's top) |")  # fmt: skip
+        row("1-D: novel obstacles get higher uncertainty", "higher (Fig. 2)",
+            f"{_fmt(nv[0])} ± {_fmt(nv[2], 2)} vs {_fmt(tv[0])} ± {_fmt(tv[2], 2)}", nv[3],
+            "the novel side's 95 % CI lies above twice the top of the training side's", ok)  # fmt: skip
         na, ta = mean_ci(novelty_1d["novel_accuracy"]), mean_ci(novelty_1d["train_accuracy"])
         ok = None if na[3] < 2 else na[0] + na[2] < ta[0] - ta[2] - 0.05
-        lines.append(f"| 1-D: the network fails to generalise to novel obstacles | fails (Fig. 2) | accuracy "
-                     f"{_fmt(na[0])} ± {_fmt(na[2], 2)} vs {_fmt(ta[0])} ± {_fmt(ta[2], 2)} | "
-                     f"{verdict(ok)} (novel accuracy 5 points below training, CIs apart) |")  # fmt: skip
+        row("1-D: the network fails to generalise to novel obstacles", "fails (Fig. 2)",
+            f"accuracy {_fmt(na[0])} ± {_fmt(na[2], 2)} vs {_fmt(ta[0])} ± {_fmt(ta[2], 2)}", na[3],
+            "the novel side's accuracy CI lies more than 5 points below the training side's", ok)  # fmt: skip
     return lines
 
 
@@ -209,7 +234,7 @@ def local_minima_summary(curves) -> dict[tuple[str, str], tuple[float, float, fl
     return out
 
 
-def plot_local_minima(curves, path: Path) -> None:
+def plot_local_minima(curves, path: Path, stamp: str = "") -> None:
     """Fig. 6: collision rate of the training episodes per cycle, mean over sessions with 95 % CI."""
     import matplotlib
 
@@ -234,13 +259,14 @@ def plot_local_minima(curves, path: Path) -> None:
         ax.set_ylim(-0.02, 1.02)
         ax.legend(fontsize=8)
     axes[0].set_ylabel("collision rate of the training episodes")
-    fig.suptitle(f"Escaping local minima: mean of {sessions} sessions per curve (band: 95 % CI)")
+    fig.suptitle(f"Escaping local minima: mean of {sessions} sessions per curve (band: 95 % CI)"
+                 + (f"; {stamp}" if stamp else ""))  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def plot_novelty_1d(curves: dict, runs, path: Path) -> None:
+def plot_novelty_1d(curves: dict, runs, path: Path, stamp: str = "") -> None:
     """Fig. 2: one session's predictions and variance against the agent's heading, known vs novel obstacle."""
     import matplotlib
 
@@ -276,25 +302,41 @@ def plot_novelty_1d(curves: dict, runs, path: Path) -> None:
     tv, nv = mean_ci(runs["train_mean_variance"]), mean_ci(runs["novel_mean_variance"])
     fig.suptitle(f"Regional novelty in 1-D: MLP ensemble trained on right-side obstacles only (curves: seed 0)\n"
                  f"mean Var over {len(runs)} seeds and 4000 test pairs: training side {tv[0]:.3g}, "
-                 f"novel side {nv[0]:.3g}")  # fmt: skip
+                 f"novel side {nv[0]:.3g}" + (f"; {stamp}" if stamp else ""))  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-CLAIMS_HEADER = ["| claim | paper | ours (mean ± 95 % CI) | verdict (rule) |", "|---|---|---|---|"]
+CLAIMS_HEADER = ["| claim | paper | ours (mean ± 95 % CI) | seeds | passes when | verdict |",
+                 "|---|---|---|---|---|---|"]  # fmt: skip
 
 
-def build(runs, local_minima, novelty_1d, novelty_curves: dict | None, out: Path) -> None:
-    """Every output of the paper's studies into ``out``; the side studies are skipped when None or empty."""
+def claims_intro(budget: str, seeds: dict[str, int]) -> str:
+    counts = ", ".join(f"{name} {n}" for name, n in seeds.items())
+    return (f"Claims of the paper at budget `{budget}` (seeds, i.e. training sessions, per study: {counts}). "
+            f"Each row gives the rule it passes by and its verdict; below {MIN_SEEDS} seeds a claim gets no "
+            "verdict (\"not enough seeds\").\n\n")  # fmt: skip
+
+
+def build(runs, local_minima, novelty_1d, novelty_curves: dict | None, out: Path, budget: str = "unknown",
+          study: str = "table1") -> None:  # fmt: skip
+    """Every output of the paper's studies into ``out``; the side studies are skipped when None or empty.
+
+    ``budget`` (the budget's name) and the seed counts go into every table, figure title and claims.md.
+    """
     out.mkdir(parents=True, exist_ok=True)
     table = table1(runs)
-    write_table1(table, out)
-    plot_collisions(runs, out / "collisions.png")
+    write_table1(table, out, budget)
+    seeds = {study: int(runs["seed"].nunique())}
+    plot_collisions(runs, out / "collisions.png", f"study {study}, budget {budget}, {seeds[study]} seeds")
     if local_minima is not None and not local_minima.empty:
         local_minima.to_csv(out / "local_minima.csv", index=False)
-        plot_local_minima(local_minima, out / "local_minima.png")
+        seeds["local_minima"] = int(local_minima["seed"].nunique())
+        plot_local_minima(local_minima, out / "local_minima.png", f"budget {budget}")
     if novelty_1d is not None and not novelty_1d.empty:
         novelty_1d.to_csv(out / "novelty_1d.csv", index=False)
-        plot_novelty_1d(novelty_curves[min(novelty_curves)], novelty_1d, out / "novelty_1d.png")
-    (out / "claims.md").write_text("\n".join(CLAIMS_HEADER + claims(runs, table, local_minima, novelty_1d)) + "\n")
+        seeds["novelty_1d"] = len(novelty_1d)
+        plot_novelty_1d(novelty_curves[min(novelty_curves)], novelty_1d, out / "novelty_1d.png", f"budget {budget}")
+    rows = claims(runs, table, local_minima, novelty_1d)
+    (out / "claims.md").write_text(claims_intro(budget, seeds) + "\n".join(CLAIMS_HEADER + rows) + "\n")

@@ -23,8 +23,16 @@ untrained agents on the same episodes, :mod:`pipelines.learning`), and per inves
 and ``trajectories.png``; and ``README.md`` (command, budget, commit, experiments,
 wall time, machine). Each study's parent run in MLflow gets its own files, claims.md and README.md.
 
+Only ``--budget paper`` (with each study's own seed count) writes ``results/``, the
+committed results; another budget writes ``results/<budget>/`` (git-ignored) and
+its own MLflow experiments (``<experiment>_<budget>``), and ``--seeds`` at the paper
+budget writes ``results/paper-<N>-seeds/``. Every table, claims file and figure
+states its budget and seed counts.
+
 At ``--budget paper`` this is hours of work on two cores; every finished job is
-cached, so an interrupted run continues where it stopped. Bad arguments exit 2.
+cached, so an interrupted run (Ctrl-C) continues where it stopped: it ends with one
+line naming the command that resumes it. It prints its plan first: per study, the
+jobs cached and to compute, and a time estimate. Bad arguments exit 2.
 """
 
 from __future__ import annotations
@@ -73,7 +81,11 @@ class Study:
     def overrides(self, budget: str, seeds: int, n_jobs: int, extra: list[str]) -> list[str]:
         """The sweep's overrides for ``budget`` (its size, the sweep, the seeds, the experiment, then ``extra``)."""
         return [*self.budget[budget], *self.sweep, f"seed=range({self.seed_start},{self.seed_start + seeds})",
-                f"study={self.experiment}", f"n_jobs={n_jobs}", *extra]  # fmt: skip
+                f"study={self.experiment_for(budget)}", f"n_jobs={n_jobs}", *extra]  # fmt: skip
+
+    def experiment_for(self, budget: str) -> str:
+        """The MLflow experiment of this study at ``budget``: its own name at the paper budget, else suffixed."""
+        return self.experiment if budget == "paper" else f"{self.experiment}_{budget}"
 
 
 def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
@@ -127,7 +139,7 @@ def source_commit() -> str:
     return head + ("-dirty" if dirty else "")
 
 
-def draw_episode_figures(plan: sweep.Plan, out: Path) -> dict:
+def draw_episode_figures(plan: sweep.Plan, out: Path, stamp: str = "") -> dict:
     """Figs. 3-4 from the seed-0 aware and unaware ensembles of the sweep."""
     from safenav.ensemble import load_ensemble
     from safenav.mpc import CostWeights
@@ -139,7 +151,7 @@ def draw_episode_figures(plan: sweep.Plan, out: Path) -> dict:
     aware_file, unaware_file = (
         verified_bytes(spec.cache_dir, "train", spec.key, "ensemble.pt") for spec in (aware, unaware)
     )
-    return episode_figures.draw(load_ensemble(aware_file), load_ensemble(unaware_file), job.env, weights, out)
+    return episode_figures.draw(load_ensemble(aware_file), load_ensemble(unaware_file), job.env, weights, out, stamp)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -148,12 +160,51 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds of the table1 study (default: its file's count for the budget, 20 at paper)")  # fmt: skip
     parser.add_argument("--n-jobs", type=int, default=-1)
-    parser.add_argument("--out", type=Path, default=ROOT / "results")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="where the results go (default: results/ at the paper budget and the studies' seed "
+        "counts, results/<budget>/ for another budget, results/paper-<N>-seeds/ with --seeds)",
+    )
+    parser.add_argument("--demo", type=Path, default=None,
+                        help="also draw the environment's demo figure (pipelines.demo_episode) here, after the checks")  # fmt: skip
     parser.add_argument("overrides", nargs="*", help="extra config overrides for every study (key=value)")
     return parser
 
 
+COMMITTED = ROOT / "results"
+
+
+def default_out(budget: str, seeds: int | None, table1_seeds: int) -> Path:
+    """results/ for the paper budget at the studies' own seed counts only; any other run gets its own folder."""
+    if budget != "paper":
+        return COMMITTED / budget
+    if seeds is not None and seeds != table1_seeds:
+        return COMMITTED / f"paper-{seeds}-seeds"
+    return COMMITTED
+
+
+#: What the run is doing, for the one line Ctrl-C prints (see main).
+_stage = {"now": "starting", "resume": "python -m pipelines.reproduce"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    """:func:`reproduce`, ended by Ctrl-C with one line: where it was, that finished jobs are cached, how to resume."""
+    try:
+        return reproduce(argv)
+    except KeyboardInterrupt:
+        print(f"interrupted while {_stage['now']}; every finished job is cached: resume with {_stage['resume']}",
+              file=sys.stderr, flush=True)  # fmt: skip
+        return sweep.EXIT_INTERRUPTED
+
+
+def reproduce(argv: list[str] | None = None) -> int:
+    from pipelines.progress import plan_lines, shell_command
+
+    raw = list(argv if argv is not None else sys.argv[1:])
+    resume = shell_command("pipelines.reproduce", raw)
+    _stage.update(now="checking the arguments", resume=resume)
     args = _parser().parse_args(argv)
     if args.budget not in BUDGETS:
         print(f"error: unknown budget {args.budget!r}; valid: {sorted(BUDGETS)}", file=sys.stderr)
@@ -165,47 +216,71 @@ def main(argv: list[str] | None = None) -> int:
     commit = source_commit()  # before the run rewrites results/
     plans: dict[str, sweep.Plan] = {}
     commands: dict[str, str] = {}
+    seeds_of: dict[str, int] = {}
     try:
         studies = {name: load_study(name) for name in STUDY_NAMES}
+        if args.out is None:
+            args.out = default_out(args.budget, args.seeds, studies["table1"].seeds["paper"])
+        elif args.budget != "paper" and args.out.expanduser().resolve() == COMMITTED.resolve():
+            raise ConfigError(f"--out {args.out} holds the committed paper-budget results; budget {args.budget!r} "
+                              f"writes to results/{args.budget}/ by default (leave out --out)")  # fmt: skip
+        _stage["now"] = f"planning {len(studies)} studies"
+        print(f"reproduce: planning {len(studies)} studies at budget '{args.budget}' (composing and checking every "
+              f"job before any runs) -> {args.out}", flush=True)  # fmt: skip
         for name, study in studies.items():
             seeds = args.seeds if name == "table1" and args.seeds is not None else study.seeds[args.budget]
             overrides = study.overrides(args.budget, seeds, args.n_jobs, list(args.overrides))
             first = check_sweep(overrides)  # its size first: nothing is expanded before it is known
             check_output_location(args.out, "--out", allows_external(compose_config(first)))
             plans[name] = sweep.plan(overrides, prepare=False)  # every study checked before anything is made
-            commands[name] = "python -m pipelines.sweep " + " ".join(overrides)
+            commands[name] = shell_command("pipelines.sweep", overrides)
+            seeds_of[name] = seeds
         for plan in plans.values():
             sweep.prepare_outputs(plan)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     for name, plan in plans.items():
-        print(f"reproduce: study {name}: {len(plan.jobs)} jobs at budget '{args.budget}' "
-              f"(experiment {plan.settings['experiment']!r})", flush=True)  # fmt: skip
+        for line in plan_lines(name, plan):
+            print(f"reproduce: {line}", flush=True)
+    if args.demo is not None:
+        _stage["now"] = "drawing the demo figure"
+        from pipelines import demo_episode
+
+        demo_episode.main(["--out", str(args.demo)])
     outcomes, walls = {}, {}
     for name, plan in plans.items():
+        _stage["now"] = f"running study {name}"
         t0 = time.perf_counter()
-        code, outcome = sweep.run_reporting(plan, commands[name].removeprefix("python -m pipelines.sweep "))
+        code, outcome = sweep.run_reporting(plan, commands[name].removeprefix("python -m pipelines.sweep "), resume=resume,
+                                            label=name)  # fmt: skip
         if outcome is None:
-            print(f"error: study {name} did not finish; run the same command again to resume", file=sys.stderr)
+            if code != sweep.EXIT_INTERRUPTED:  # an interruption has said so in its own line
+                print(f"error: study {name} did not finish; run `{resume}` again to resume", file=sys.stderr)
             return code
         outcomes[name], walls[name] = outcome, time.perf_counter() - t0
-    written = aggregate_all(plans, args.out)
-    written += learning_all(plans, outcomes, args.out)
-    episode = draw_episode_figures(plans["table1"], args.out)
+        computed = sum(not r.get("cached", False) for r in outcome["results"])
+        print(f"reproduce: study {name} done: {len(plan.jobs)} jobs ({computed} computed) in "
+              f"{walls[name] / 60:.1f} min", flush=True)  # fmt: skip
+    _stage["now"] = "writing the results (every job of every study has finished)"
+    stamp = f"budget {args.budget}"
+    written = aggregate_all(plans, args.out, args.budget)
+    written += learning_all(plans, outcomes, args.out, args.budget)
+    episode = draw_episode_figures(plans["table1"], args.out, f"{stamp}, seed-0 sessions of table1")
     wall = time.perf_counter() - started
-    command = "python -m pipelines.reproduce " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = resume
     computed = {name: sum(not r.get("cached", False) for r in outcomes[name]["results"]) for name in plans}
     lines = [f"- `{name}` ({studies[name].role}): {len(plans[name].jobs)} jobs ({computed[name]} computed in this run, "
              f"the rest from the cache), {walls[name] / 60:.1f} min; MLflow "
              f"experiment `{plans[name].settings['experiment']}`, parent run `{outcomes[name]['parent_run_id']}`; "
              f"`{commands[name]}`" for name in plans]  # fmt: skip
     s = plans["table1"].settings
+    per_study = ", ".join(f"{name} {n}" for name, n in seeds_of.items())
     readme = f"""# Results
 
 Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 
-- budget: `{args.budget}`; studies (each a file of `conf/studies/`, run by the sweep):
+- budget: `{args.budget}`; seeds per study: {per_study}; studies (each a file of `conf/studies/`, run by the sweep):
 {chr(10).join("  " + line for line in lines)}
 - code: commit `{commit}`; job code hashes {", ".join(f"{k} `{code_version(k)}`" for k in ("train", "evaluate", "detect"))}
   (of `pipelines/runners.py` and the library modules each kind runs, part of every cache key: a commit
@@ -228,6 +303,8 @@ Files: {", ".join(f"`{n}`" for n in written)}; `regional_uncertainty.png` and `t
             tracker.client.log_artifact(outcomes[name]["parent_run_id"], str(path),
                                         "results" if str(folder) == "." else f"results/{folder}")  # fmt: skip
     print((args.out / "claims.md").read_text())
+    for name in plans:
+        print(f"reproduce: {name}: {walls[name] / 60:.1f} min", flush=True)
     print(json.dumps({"wall_time_s": wall, "out": str(args.out)}))
     return 0
 
@@ -256,20 +333,23 @@ LEARNING_STUDIES = {"table1": ".", "gentle": "gentle", "noncooperative": "noncoo
                     "episode_label": "episode_label", "table1_chosen": "chosen"}  # fmt: skip
 
 
-def learning_all(plans: dict[str, sweep.Plan], outcomes: dict[str, dict], out: Path) -> list[str]:
+def learning_all(plans: dict[str, sweep.Plan], outcomes: dict[str, dict], out: Path, budget: str = "?") -> list[str]:
     """Each navigation study's trained agents against untrained ones (pipelines.learning): learning.{csv,md}."""
     from pipelines import learning
 
     written = []
     for name, folder in LEARNING_STUDIES.items():
         learning.run(plans[name], outcomes[name]["parent_run_id"])
-        title = f"study `{name}` (experiment `{plans[name].settings['experiment']}`)"
+        seeds = len({spec.job.seed for spec in plans[name].trains})
+        title = (
+            f"study `{name}` at budget `{budget}`, {seeds} seeds (experiment `{plans[name].settings['experiment']}`)"
+        )
         learning.write(learning.load_episodes(plans[name]), out / folder, title)
         written.append("learning.md" if folder == "." else f"{folder}/learning.md")
     return written
 
 
-def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
+def aggregate_all(plans: dict[str, sweep.Plan], out: Path, budget: str = "?") -> list[str]:
     """Read every study back from its FINISHED MLflow runs (this run's jobs only) and write ``out``."""
     from pipelines.aggregate import load_novelty_1d, load_runs, load_training_curves
 
@@ -278,23 +358,23 @@ def aggregate_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
         return s["tracking_uri"], s["experiment"], {spec.key for spec in plans[name].jobs}
 
     out.mkdir(parents=True, exist_ok=True)
-    runs = load_runs(*source("table1"))
+    runs = load_runs(*source("table1")).assign(budget=budget)  # this plan's jobs only (by key): its budget
     runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
     curves = load_training_curves(*source("local_minima"))
     novelty, novelty_curves = load_novelty_1d(*source("novelty_1d"))
-    paper_results.build(runs, curves, novelty, novelty_curves, out)
+    paper_results.build(runs, curves, novelty, novelty_curves, out, budget=budget)
     written = ["table1.md", "table1.csv", "table1.tex", "collisions.png", "local_minima.png", "local_minima.csv",
                "novelty_1d.png", "novelty_1d.csv", "claims.md", "runs.csv"]  # fmt: skip
     for name, folder_name in (("gentle", "gentle"), ("noncooperative", "noncooperative"), ("table1_chosen", "chosen")):
-        runs = load_runs(*source(name))
+        runs = load_runs(*source(name)).assign(budget=budget)
         folder = out / folder_name
         folder.mkdir(parents=True, exist_ok=True)
         runs.sort_values(["model", "scenario", "seed"]).to_csv(folder / "runs.csv", index=False)
-        paper_results.build(runs, None, None, None, folder)
+        paper_results.build(runs, None, None, None, folder, budget=budget, study=name)
         written.append(f"{folder_name}/ (table1, collisions.png, claims.md, runs.csv)")
     folder = out / "episode_label"  # one model, two scenarios: no Table 1, only its runs (and learning.md)
     folder.mkdir(parents=True, exist_ok=True)
-    load_runs(*source("episode_label")).sort_values(["model", "scenario", "seed"]).to_csv(
+    load_runs(*source("episode_label")).assign(budget=budget).sort_values(["model", "scenario", "seed"]).to_csv(
         folder / "runs.csv", index=False
     )
     written.append("episode_label/runs.csv")

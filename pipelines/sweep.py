@@ -29,6 +29,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -305,8 +306,43 @@ class SweepInterrupted(KeyboardInterrupt):
         super().__init__(f"{finished} of {total} jobs finished")
 
     def line(self, resume: str) -> str:
-        return (f"interrupted: {self.finished} of {self.total} jobs finished and are cached in {self.cache} "
-                f"(and logged in MLflow); resume with: {resume}")  # fmt: skip
+        return f"interrupted: {self.finished} of {self.total} jobs finished and are cached in {self.cache}; resume with: {resume}"
+
+
+class _Interrupts:
+    """Ctrl-C as KeyboardInterrupt, but never inside a :meth:`section` (a write to the tracking store): there it
+    waits for the section's end. An interrupted SQLite write leaves the store locked by this very process, which
+    then waits on itself; a run left half-written is the next sweep's to delete and log again."""
+
+    def __init__(self) -> None:
+        self.critical = self.pending = False
+        self.previous = None
+
+    def _handler(self, signum, frame) -> None:
+        if self.critical:
+            self.pending = True
+        else:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> _Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+    @contextlib.contextmanager
+    def section(self, raise_pending: bool = True):
+        self.critical = True
+        try:
+            yield
+        finally:
+            self.critical = False
+            if self.pending and raise_pending:
+                self.pending = False
+                raise KeyboardInterrupt
 
 
 def run(plan_: Plan, command: str = "", label: str | None = None) -> dict[str, Any]:
@@ -317,17 +353,25 @@ def run(plan_: Plan, command: str = "", label: str | None = None) -> dict[str, A
     :class:`SweepInterrupted`. The parent run is RUNNING while the sweep runs, and
     ends FINISHED, FAILED or KILLED.
     """
-    from tqdm.auto import tqdm
-
-    from pipelines.progress import is_cached
     from pipelines.tracking import Tracker
 
     s = plan_.settings
     budgets = ",".join(s.get("budgets", []))
-    tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=s["cache"])
-    parent = tracker.parent_run(plan_.sweep_hash, f"sweep {command}".strip(),
-                                {"command": command[:500], "jobs": str(len(plan_.jobs))},
-                                {"budget": budgets})  # fmt: skip
+    with _Interrupts() as interrupts:
+        with interrupts.section():
+            tracker = Tracker(s["tracking_uri"], s["experiment"], s["artifact_root"], lock_dir=s["cache"])
+            parent = tracker.parent_run(plan_.sweep_hash, f"sweep {command}".strip(),
+                                        {"command": command[:500], "jobs": str(len(plan_.jobs))},
+                                        {"budget": budgets})  # fmt: skip
+        return _run(plan_, command, label, tracker, parent, budgets, interrupts)
+
+
+def _run(plan_: Plan, command: str, label: str | None, tracker, parent: str, budgets: str, interrupts) -> dict:
+    from tqdm.auto import tqdm
+
+    from pipelines.progress import is_cached
+
+    s = plan_.settings
     results: dict[str, dict[str, Any]] = {}
     failures: list[dict[str, Any]] = []
     # One line per sweep; its total is the jobs to compute, so that its rate (and ETA) is that of computed jobs.
@@ -342,21 +386,22 @@ def run(plan_: Plan, command: str = "", label: str | None = None) -> dict[str, A
         with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
             # Trainings before the evaluations and detections that read them.
             for group in (plan_.trains, plan_.evaluations + plan_.detections):
-                _run_group(
-                    group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, (bar, todo), budgets
-                )
+                _run_group(group, n_jobs, (tracker, interrupts), parent, results, failures, failed_keys, skipped,
+                           (bar, todo), budgets)  # fmt: skip
         status = "FAILED" if failures else "FINISHED"
     except KeyboardInterrupt:
         status = "KILLED"
-        raise SweepInterrupted(len(results), len(plan_.jobs), s["cache"]) from None
+        # Jobs finished in a worker but not yet logged count too: they are cached, and the rerun logs them.
+        raise SweepInterrupted(sum(is_cached(spec) for spec in plan_.jobs), len(plan_.jobs), s["cache"]) from None
     finally:
         bar.close()
         wall = time.perf_counter() - started
         computed = sum(not r.get("cached", False) for r in results.values())
-        note = (f"{status.lower()}: {len(results)} of {len(plan_.jobs)} jobs finished ({computed} computed, the rest "
-                f"from the cache) in {wall:.0f} s; budget {budgets}; `{command}`")  # fmt: skip
-        with contextlib.suppress(Exception):  # a failing store is reported by the caller, not hidden by this
-            tracker.close_parent(parent, status, note)
+        finished = sum(is_cached(spec) for spec in plan_.jobs)
+        note = (f"{status.lower()}: {finished} of {len(plan_.jobs)} jobs finished ({computed} computed in this run) "
+                f"in {wall:.0f} s; budget {budgets}; `{command}`")  # fmt: skip
+        with contextlib.suppress(Exception), interrupts.section(raise_pending=False):  # a failing store is
+            tracker.close_parent(parent, status, note)  # reported by the caller, not hidden by this
     ordered = [results[spec.key] for spec in plan_.jobs if spec.key in results]
     outcome = {"parent_run_id": parent, "results": ordered, "wall_time_s": wall,
                "skipped": [spec.label for spec in skipped]}  # fmt: skip
@@ -376,35 +421,40 @@ def _execute_in_worker(spec: JobSpec) -> dict[str, Any]:
     return execute_reporting(spec)
 
 
-def _run_group(group, n_jobs, tracker, parent, results, failures, failed_keys, skipped, progress, budget) -> None:
+def _run_group(group, n_jobs, logging, parent, results, failures, failed_keys, skipped, progress, budget) -> None:
     """Run one group of independent jobs (skipping those whose upstream failed) and log each as it ends.
 
-    ``progress`` is the bar and the keys it counts (the jobs that were not cached when the sweep began).
+    ``logging`` is the tracker and the interrupt guard of its writes; ``progress`` the bar and the keys it
+    counts (the jobs that were not cached when the sweep began).
     """
-    bar, todo = progress
     from joblib import Parallel, delayed
 
+    tracker, interrupts = logging
+    bar, todo = progress
     runnable = [spec for spec in group if not failed_keys.intersection(spec.upstream)]
     skipped += [spec for spec in group if failed_keys.intersection(spec.upstream)]
     by_key = {spec.key: spec for spec in runnable}
     parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
-    for result in parallel(delayed(_execute_in_worker)(spec) for spec in runnable):
-        spec = by_key[result["key"]]
-        result["tags"] = _tags(spec, budget)
-        if result.get("failed"):
-            result["run_id"] = tracker.log_failure(result, parent, result["tags"])
-            failures.append(result)
-            failed_keys.add(spec.key)
-        else:
-            result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
-            results[result["key"]] = result
-        if spec.key not in todo:
-            continue
-        if result.get("cached"):  # computed meanwhile by another sweep: not this bar's work
-            bar.total -= 1
-            bar.refresh()
-        else:
-            bar.update(1)
+    with warnings.catch_warnings():  # on Ctrl-C joblib warns that it cancelled the running jobs: the sweep says so
+        warnings.filterwarnings("ignore", message=r".*tasks which were still being processed", category=UserWarning)
+        for result in parallel(delayed(_execute_in_worker)(spec) for spec in runnable):
+            spec = by_key[result["key"]]
+            result["tags"] = _tags(spec, budget)
+            with interrupts.section():
+                if result.get("failed"):
+                    result["run_id"] = tracker.log_failure(result, parent, result["tags"])
+                    failures.append(result)
+                    failed_keys.add(spec.key)
+                else:
+                    result["run_id"] = tracker.log_job(result, spec.path, parent, result["tags"])
+                    results[result["key"]] = result
+            if spec.key not in todo:
+                continue
+            if result.get("cached"):  # computed meanwhile by another sweep: not this bar's work
+                bar.total -= 1
+                bar.refresh()
+            else:
+                bar.update(1)
 
 
 def run_reporting(plan_: Plan, command: str, resume: str | None = None,
@@ -422,6 +472,9 @@ def run_reporting(plan_: Plan, command: str, resume: str | None = None,
         return 0, run(plan_, command, label)
     except SweepInterrupted as err:
         print(err.line(resume or shell_command("pipelines.sweep", command.split())), file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED, None
+    except KeyboardInterrupt:  # while opening the tracking store, before any job started
+        print(f"interrupted before any job ran; start again with: {resume or command}", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED, None
     except SweepFailed as err:
         print(f"error: {err}", file=sys.stderr)

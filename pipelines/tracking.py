@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import logging
 import os
 import socket
 import sqlite3
@@ -144,6 +145,8 @@ class Tracker:
         import mlflow
         from mlflow.tracking import MlflowClient
 
+        # A fresh store announces its tables at INFO level on every first use: noise in the sweep's output.
+        logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
         folder = tracking_dir(uri)
         base = folder if folder is not None else lock_dir
         if uri.startswith(("http://", "https://")):

@@ -16,6 +16,11 @@ def store_args(tmp: Path) -> list[str]:
     ]
 
 
+def result_metrics(metrics: dict) -> dict:
+    """A run's metrics without ``job/`` ones (the job's compute time), which measure the machine, not the result."""
+    return {k: v for k, v in metrics.items() if not k.startswith("job/")}
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

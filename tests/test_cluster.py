@@ -15,6 +15,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from conftest import result_metrics
 
 from pipelines import sweep
 from pipelines.config import ROOT
@@ -97,13 +98,13 @@ def cluster(tmp_path_factory):
         log.close()
 
 
-def eval_metrics(uri: str, experiment: str = "default") -> dict:
+def eval_metrics(uri: str, experiment: str = "sweep") -> dict:
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=uri)
     exp = client.get_experiment_by_name(experiment)
     return {
-        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): r.data.metrics
+        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): result_metrics(r.data.metrics)
         for r in client.search_runs([exp.experiment_id], filter_string="tags.kind = 'evaluate'")
     }
 
@@ -127,7 +128,7 @@ def test_the_smoke_study_on_a_dask_cluster_with_a_tracking_server_equals_a_local
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name("default")
+    exp = client.get_experiment_by_name("sweep")
     trains = client.search_runs([exp.experiment_id], filter_string="tags.kind = 'train'")
     assert len(trains) == 2 and all(r.info.status == "FINISHED" for r in trains)
     assert "ensemble.pt" in {a.path for a in client.list_artifacts(trains[0].info.run_id)}  # through the server

@@ -3,14 +3,14 @@
 from pathlib import Path
 
 import pytest
-from conftest import store_args
+from conftest import result_metrics, store_args
 
 from pipelines import aggregate, sweep
 
 SCENARIOS = ["train", "noise", "dropped", "mask_vel", "mask_pos"]
 
 
-def runs(tmp: Path, experiment: str = "default"):
+def runs(tmp: Path, experiment: str = "sweep"):
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
@@ -20,7 +20,7 @@ def runs(tmp: Path, experiment: str = "default"):
 
 def eval_metrics(tmp: Path) -> dict:
     return {
-        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): r.data.metrics
+        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): result_metrics(r.data.metrics)
         for r in runs(tmp)
         if r.data.tags.get("kind") == "evaluate"
     }
@@ -29,7 +29,7 @@ def eval_metrics(tmp: Path) -> dict:
 @pytest.fixture(scope="module")
 def finished_sweep(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sweep")
-    assert sweep.main(["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp)]) == 0
+    assert sweep.main(["model=aware", "+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp)]) == 0
     return tmp
 
 
@@ -52,6 +52,11 @@ def test_sweep_creates_the_expected_runs(finished_sweep):
         assert run.data.params["scenario.name"] == run.data.tags["scenario"]
     for run in trains:
         assert "train/loss" in run.data.metrics and "train/collision_rate" in run.data.metrics
+    for run in children:  # the job's own compute time, as a metric and in the run's description
+        assert run.data.metrics["job/compute_s"] > 0 and run.data.tags["budget"] == "smoke"
+        assert f"computed in {run.data.metrics['job/compute_s']:.1f} s" in run.data.tags["mlflow.note.content"]
+    assert parents[0].info.status == "FINISHED" and parents[0].data.tags["budget"] == "smoke"
+    assert "12 of 12 jobs finished (12 computed in this run)" in parents[0].data.tags["mlflow.note.content"]
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{finished_sweep / 'mlruns' / 'mlflow.db'}")
@@ -64,8 +69,10 @@ def test_sweep_creates_the_expected_runs(finished_sweep):
 
 def test_rerun_is_a_pure_cache_hit(finished_sweep, capsys):
     before = len(runs(finished_sweep))
-    assert sweep.main(["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(finished_sweep)]) == 0
-    assert "0 computed, 12 from the cache" in capsys.readouterr().out
+    assert sweep.main(["model=aware", "+scenario=all", "seed=0,1", "n_jobs=2", *store_args(finished_sweep)]) == 0
+    out = capsys.readouterr().out
+    assert "12 jobs (2 training(s), 10 evaluation(s)): 12 cached, 0 to compute; nothing to compute" in out
+    assert "0 computed, 12 from the cache" in out
     assert len(runs(finished_sweep)) == before
 
 
@@ -76,13 +83,13 @@ def test_changing_an_evaluation_parameter_reruns_only_evaluations(finished_sweep
 
 
 def test_metrics_do_not_depend_on_n_jobs(finished_sweep, tmp_path):
-    assert sweep.main(["+scenario=all", "seed=0,1", "n_jobs=1", *store_args(tmp_path)]) == 0
+    assert sweep.main(["model=aware", "+scenario=all", "seed=0,1", "n_jobs=1", *store_args(tmp_path)]) == 0
     assert eval_metrics(tmp_path) == eval_metrics(finished_sweep)
 
 
 def test_aggregate_writes_tables(finished_sweep):
     assert aggregate.main(store_args(finished_sweep)) == 0
-    out = finished_sweep / "results" / "default"
+    out = finished_sweep / "results" / "sweep"
     assert {"summary.csv", "summary.md", "runs.csv", "collisions.png"} <= {p.name for p in out.iterdir()}
     import pandas as pd
 

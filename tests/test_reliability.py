@@ -19,15 +19,15 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import store_args
+from conftest import result_metrics, store_args
 
 from pipelines import sweep
 from pipelines.config import ROOT
 
-TRAIN_JOBS, EVAL_JOBS = 2, 10  # seed=0,1 x the five scenarios
+TRAIN_JOBS, EVAL_JOBS = 2, 10  # model=aware, seed=0,1 x the five scenarios
 
 
-def job_runs(tmp: Path, experiment: str = "default") -> list:
+def job_runs(tmp: Path, experiment: str = "sweep") -> list:
     """Every run of the experiment except the sweeps' parent runs (deleted runs are not listed)."""
     from mlflow.tracking import MlflowClient
 
@@ -108,7 +108,7 @@ def job_in_progress(tmp: Path, kind: str) -> bool:
 @pytest.mark.slow
 def test_sigkilled_worker_then_rerun_finishes_with_every_job_once(tmp_path):
     # Longer trainings than smoke, so that a job is surely in progress when the worker dies.
-    args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path), "budget.num_cycles=4"]
+    args = ["model=aware", "+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path), "budget.num_cycles=4"]
     proc = start_sweep(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         # Generous bounds: on a loaded machine the first training takes minutes.
@@ -135,7 +135,7 @@ def test_sigkilled_worker_then_rerun_finishes_with_every_job_once(tmp_path):
 
 @pytest.mark.slow
 def test_sigkilled_parent_then_rerun_finishes_with_every_job_once(tmp_path):
-    args = ["+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path)]
+    args = ["model=aware", "+scenario=all", "seed=0,1", "n_jobs=2", *store_args(tmp_path)]
     proc = start_sweep(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: len(cache_entries(tmp_path)) >= 1, 600, proc)  # the first training has finished
@@ -160,7 +160,7 @@ def test_a_run_left_running_by_a_killed_parent_is_replaced(tmp_path):
     assert sweep.main(args) == 0
     finished = {r.data.tags["config_hash"]: r for r in job_runs(tmp_path)}
     key, run = next(iter(finished.items()))
-    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "default")
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "sweep")
     tracker.client.delete_run(run.info.run_id)  # as if it had never been finished...
     half = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train"})  # ...but begun
     assert sweep.main(args) == 0
@@ -175,7 +175,7 @@ def test_a_run_being_logged_by_a_live_process_is_left_alone(tmp_path):
 
     args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
     assert sweep.main(args) == 0
-    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "default")
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "sweep")
     key = next(iter({r.data.tags["config_hash"] for r in job_runs(tmp_path)}))
     live = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train",
                                                                    "safenav.host": _HOST, "safenav.pid": "1"})  # fmt: skip
@@ -405,7 +405,7 @@ def test_a_tracking_server_failing_mid_sweep_is_retried_four_times(monkeypatch):
 @pytest.mark.slow
 def test_two_overlapping_sweeps_at_once_compute_each_job_once(tmp_path):
     """seed=0,1 and seed=1,2 on one cache and one fresh store, started together: 3 trainings, 15 evaluations."""
-    base = ["+scenario=all", "n_jobs=2", *store_args(tmp_path)]
+    base = ["model=aware", "+scenario=all", "n_jobs=2", *store_args(tmp_path)]
     procs = [start_sweep([*base, seeds], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for seeds in ("seed=0,1", "seed=1,2")]  # fmt: skip
     try:
@@ -426,7 +426,7 @@ def test_two_overlapping_sweeps_at_once_compute_each_job_once(tmp_path):
 
 def _eval_metrics(tmp: Path) -> dict:
     return {
-        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): r.data.metrics
+        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): result_metrics(r.data.metrics)
         for r in job_runs(tmp)
         if r.data.tags.get("kind") == "evaluate"
     }

@@ -1,0 +1,197 @@
+"""What a new user meets in the first hour: where results go, Ctrl-C, the default sweep, hints for wrong commands."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import store_args
+
+from pipelines import progress, reproduce, sweep
+from pipelines.config import ROOT
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+# -- 1: a smoke or quick run never writes the committed results/ -------------------------------------
+
+
+def test_only_the_paper_budget_writes_the_committed_results():
+    committed = ROOT / "results"
+    paper_seeds = reproduce.load_study("table1").seeds["paper"]
+    assert reproduce.default_out("paper", None, paper_seeds) == committed
+    assert reproduce.default_out("paper", paper_seeds, paper_seeds) == committed
+    assert reproduce.default_out("smoke", None, paper_seeds) == committed / "smoke"
+    assert reproduce.default_out("quick", 3, paper_seeds) == committed / "quick"
+    assert reproduce.default_out("paper", 5, paper_seeds) == committed / "paper-5-seeds"
+    # ...and git ignores those folders, so that their numbers cannot be committed as the paper's by mistake
+    for folder in ("results/smoke/table1.md", "results/quick/claims.md", "results/paper-5-seeds/table1.md"):
+        assert subprocess.run(["git", "check-ignore", "-q", folder], cwd=ROOT).returncode == 0, folder
+    assert subprocess.run(["git", "check-ignore", "-q", "results/table1.md"], cwd=ROOT).returncode == 1
+
+
+def test_another_budget_is_refused_the_committed_results_folder(capsys):
+    before = {p: p.stat().st_mtime_ns for p in (ROOT / "results").rglob("*") if p.is_file()}
+    assert reproduce.main(["--budget", "quick", "--out", str(ROOT / "results")]) == 2
+    err = capsys.readouterr().err
+    assert "holds the committed paper-budget results" in err and "results/quick/" in err
+    assert {p: p.stat().st_mtime_ns for p in (ROOT / "results").rglob("*") if p.is_file()} == before
+
+
+def test_reproduce_experiments_are_per_study_and_budget():
+    study = reproduce.load_study("table1")
+    assert study.experiment_for("paper") == "paper"
+    assert study.experiment_for("smoke") == "paper_smoke"
+    assert "study=paper_quick" in study.overrides("quick", 3, 1, [])
+    command = progress.shell_command("pipelines.sweep", study.overrides("quick", 3, 1, []))
+    assert " 'seed=range(3)' " in command and " +scenario=all " in command  # pastes into a shell as it is
+
+
+# -- 2: Ctrl-C --------------------------------------------------------------------------------------
+
+
+def _parents(tmp: Path) -> list:
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
+    experiment = client.get_experiment_by_name("sweep")
+    return client.search_runs([experiment.experiment_id], filter_string="tags.kind = 'sweep'")
+
+
+@pytest.mark.slow  # two sweeps in subprocesses: about a minute on two busy cores
+def test_ctrl_c_ends_a_sweep_in_one_line_with_a_killed_parent_run_and_the_rerun_resumes(tmp_path):
+    # Three trainings on two workers: when the first has finished, the third is surely still to run.
+    args = ["model=aware", "scenario=train", "seed=0,1,2", "n_jobs=2", *store_args(tmp_path)]
+    proc = subprocess.Popen([sys.executable, "-m", "pipelines.sweep", *args], cwd=ROOT, env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 300
+        while not list((tmp_path / "cache" / "train").glob("*/result.json")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no training finished in time"
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == sweep.EXIT_INTERRUPTED
+    assert len(err.strip().splitlines()) == 1, err  # one line: no traceback, no leaked-semaphore warning
+    match = re.fullmatch(r"interrupted: (\d+) of 6 jobs finished and are cached in (.+); "
+                         r"resume with: (python -m pipelines\.sweep .+)", err.strip())  # fmt: skip
+    assert match, err
+    finished = int(match.group(1))
+    assert 1 <= finished < 6 and match.group(2) == str(tmp_path / "cache")
+    (parent,) = _parents(tmp_path)
+    assert parent.info.status == "KILLED"
+    assert parent.data.tags["mlflow.note.content"].startswith(f"killed: {finished} of 6 jobs finished")
+    # The command it names resumes: nothing finished runs again, and the same parent run ends FINISHED.
+    activated = {**ENV, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}"}  # `python` is the venv's
+    rerun = subprocess.run(match.group(3), shell=True, cwd=ROOT, env=activated, text=True, capture_output=True,
+                           timeout=300)  # fmt: skip
+    assert rerun.returncode == 0, rerun.stderr
+    # (a job that ended in the instant between the count and the workers' end is cached too)
+    cached = int(re.search(r"(\d+) cached, \d+ to compute", rerun.stdout).group(1))
+    assert cached >= finished and f"6 jobs ({6 - cached} computed, {cached} from the cache)" in rerun.stdout
+    (again,) = _parents(tmp_path)
+    assert again.info.run_id == parent.info.run_id and again.info.status == "FINISHED"
+
+
+# -- 4: the README's sweep --------------------------------------------------------------------------
+
+
+def test_every_scenario_without_a_model_runs_both_models(tmp_path):
+    both = sweep.plan(["+scenario=all", "seed=0", *store_args(tmp_path)], prepare=False)
+    assert sorted(spec.job.model for spec in both.trains) == ["aware", "unaware"]
+    assert len(both.evaluations) == 10 and both.settings["experiment"] == "sweep"
+    one = sweep.plan(["model=aware", "+scenario=all", "seed=0", *store_args(tmp_path)], prepare=False)
+    assert [spec.job.model for spec in one.trains] == ["aware"]
+    single = sweep.plan(["scenario=noise", "seed=0", *store_args(tmp_path)], prepare=False)
+    assert [spec.job.model for spec in single.trains] == ["aware"]  # one scenario: the model default, aware
+    assert not (tmp_path / "cache").exists()
+
+
+def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
+    small = ["scenario=train", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"]
+    assert sweep.main(small) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("sweep: planning")
+    assert out[1] == "plan sweep: budget smoke; models aware; scenarios train; seeds 0; MLflow experiment 'sweep'"
+    assert out[2] == ("plan sweep: 2 jobs (1 training(s), 1 evaluation(s)): 0 cached, 2 to compute; time unknown "
+                      "(no finished job of the same kind and size in the cache yet)")  # fmt: skip
+    # The README's sweep at this size: both models; the estimate comes from the compute times the cache recorded
+    # for jobs of the same kind and size (the aware ones), and says that the unaware ones are unknown.
+    every = sweep.plan(["+scenario=all", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"], prepare=False)
+    described, counted = progress.plan_lines("sweep", every)
+    assert "models aware, unaware; scenarios dropped, mask_pos, mask_vel, noise, train; seeds 0" in described
+    assert re.fullmatch(r"plan sweep: 12 jobs \(2 training\(s\), 10 evaluation\(s\)\): 2 cached, 10 to compute; "
+                        r"at least about \d+ (s|min) on \d+ worker\(s\), from the median compute time of past jobs "
+                        r"of the same kind and size; unknown for 6 job\(s\) never run at this size", counted), counted  # fmt: skip
+
+
+def test_help_gives_the_defaults_and_quotes_the_range(capsys):
+    assert sweep.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "Defaults: budget=paper" in out and "model=aware" in out and "experiment 'sweep'" in out
+    assert "both\nmodels run (model=aware,unaware)" in out or "both models run" in " ".join(out.split())
+    assert "'seed=range(20)'" in out and re.search(r"[^']seed=range\(", out) is None
+
+
+def test_the_readme_and_the_study_files_quote_every_range():
+    texts = {"README.md": (ROOT / "README.md").read_text()}
+    texts |= {str(p.relative_to(ROOT)): p.read_text() for p in (ROOT / "conf").rglob("*.yaml")}
+    for name, text in texts.items():
+        unquoted = [m.group(0) for m in re.finditer(r"(?<!')seed=range\([^)]*\)(?!')", text)]
+        assert not unquoted, (name, unquoted)
+
+
+# -- 7: outside the venv; flags instead of overrides --------------------------------------------------
+
+
+def test_a_python_without_the_dependencies_gets_a_one_line_hint():
+    # -S: no site-packages, as with a system Python that lacks the project's dependencies
+    proc = subprocess.run([sys.executable, "-S", "-m", "pipelines.sweep", "budget=smoke"], cwd=ROOT, text=True,
+                          capture_output=True, timeout=60)  # fmt: skip
+    assert proc.returncode != 0
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "omegaconf" in proc.stderr and "make venv" in proc.stderr and ".venv/bin/python" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "args, hint",
+    [
+        (["--budget", "quick"], "write budget=quick instead of --budget quick"),
+        (["--budget=quick", "seed=0"], "write budget=quick instead of --budget=quick"),
+        (["--n-jobs", "2"], "write n_jobs=2 instead of --n-jobs 2"),
+    ],
+)
+def test_flags_given_to_the_sweep_get_the_key_value_form(tmp_path, capsys, args, hint):
+    assert sweep.main([*store_args(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    assert hint in err and "LexerNoViableAlt" not in err and err.count("\n") == 1
+    assert not (tmp_path / "cache").exists()
+
+
+# -- 8: make reproduce with a bad budget draws nothing ----------------------------------------------
+
+
+def test_make_reproduce_with_a_bad_budget_is_refused_before_drawing_anything(tmp_path):
+    make = shutil.which("make")
+    if make is None:
+        pytest.skip("make is not installed")
+    # In an empty folder with the project's Makefile: whatever the recipe draws lands in tmp_path.
+    venv = BIN.parent
+    proc = subprocess.run([make, "-f", str(ROOT / "Makefile"), "reproduce", "BUDGET=fast", f"VENV={venv}",
+                           "-o", f"{venv}/.safenav-installed"], cwd=tmp_path, env=ENV, text=True,
+                          capture_output=True, timeout=120)  # fmt: skip
+    assert proc.returncode != 0
+    assert "unknown budget 'fast'; valid: ['paper', 'quick', 'smoke']" in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # no docs/episode.png, no results
