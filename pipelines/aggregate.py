@@ -1,7 +1,8 @@
 """Tables and figures from the tracked runs of a study: ``python -m pipelines.aggregate study=NAME``.
 
 Reads every evaluation run of the study's MLflow experiment (one per model, seed
-and scenario), and writes to ``<paths.results>/<study>/``:
+and scenario), and writes to ``<paths.results>/aggregate/<study>/`` (git-ignored, apart from
+the committed results):
 
 - ``runs.csv``: one row per evaluation run (its tags and metrics);
 - ``summary.csv`` and ``summary.md``: per model and scenario, the mean, standard

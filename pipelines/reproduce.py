@@ -209,6 +209,11 @@ def reproduce(argv: list[str] | None = None) -> int:
     if args.budget not in BUDGETS:
         print(f"error: unknown budget {args.budget!r}; valid: {sorted(BUDGETS)}", file=sys.stderr)
         return 2
+    other = [o for o in args.overrides if o.lstrip("+").startswith("budget=") and o.split("=", 1)[1] != args.budget]
+    if other:  # the folder, experiments and stamps follow --budget: another budget would mislabel every result
+        print(f"error: reproduce takes the budget as --budget NAME (here {args.budget!r}), not as the override "
+              f"{other[0]}; valid: {sorted(BUDGETS)}", file=sys.stderr)  # fmt: skip
+        return 2
     if args.seeds is not None and args.seeds < 2:
         print(f"error: --seeds must be at least 2 (confidence intervals need two), got {args.seeds}", file=sys.stderr)
         return 2

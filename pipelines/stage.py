@@ -57,6 +57,12 @@ def main(kind: str, argv: list[str] | None = None) -> int:
         print(f"usage: python -m pipelines.{kind} [KEY=VALUE ...]\n\nThe same keys as the sweep: "
               "python -m pipelines.sweep --help lists the groups and keys.")  # fmt: skip
         return 0
+    from pipelines.progress import check_override_syntax
+
+    flags = check_override_syntax(args, f"python -m pipelines.{kind}")
+    if flags is not None:
+        print(f"error: {flags}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         cfg, specs = _specs(kind, args)
     except ConfigError as err:

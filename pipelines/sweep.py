@@ -283,7 +283,7 @@ class LauncherError(RuntimeError):
     """The launcher cannot run jobs (e.g. the Dask scheduler does not answer)."""
 
 
-def _tags(spec: JobSpec, budget: str) -> dict[str, str]:
+def _tags(spec: JobSpec, budget: str = "unknown") -> dict[str, str]:
     """A child run's tags; ``budget`` (the sweep's) where the job's own config does not name one."""
     budget = str((spec.resolved.get("budget") or {}).get("name", budget))
     if spec.kind == "novelty_1d":

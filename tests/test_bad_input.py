@@ -388,7 +388,8 @@ def test_bad_input_is_refused_clearly_and_writes_nothing(kind, payload, pattern,
         if not (kind == "reproduce" and err.startswith("usage:")):  # argparse's own errors follow its usage line
             assert err.startswith("error: ") and "\n" not in err, captured.err  # one paragraph
         assert re.search(pattern, err, flags=re.MULTILINE), err
-        assert captured.out == ""
+        # nothing on stdout but the line that says planning has begun
+        assert all(line.startswith(f"{kind}: planning") for line in captured.out.splitlines()), captured.out
     else:
         with pytest.raises(ValueError) as info:
             payload()

@@ -89,7 +89,7 @@ def test_metrics_do_not_depend_on_n_jobs(finished_sweep, tmp_path):
 
 def test_aggregate_writes_tables(finished_sweep):
     assert aggregate.main(store_args(finished_sweep)) == 0
-    out = finished_sweep / "results" / "sweep"
+    out = finished_sweep / "results" / "aggregate" / "sweep"
     assert {"summary.csv", "summary.md", "runs.csv", "collisions.png"} <= {p.name for p in out.iterdir()}
     import pandas as pd
 

@@ -37,14 +37,26 @@ def test_every_output_is_written(smoke_run):
     table = pd.read_csv(out / "table1.csv")
     assert table["paper_mean"].tolist() == [0.363, 0.820, 1.93, 1.37, 2.41]
     assert (table["seeds"] == 2).all() and table["ours_mean"].notna().all()
-    claims = [
-        line for line in (out / "claims.md").read_text().splitlines() if line.startswith("| ") and "verdict" not in line
-    ]
-    assert len(claims) == 15 and all(("PASS" in c) != ("FAIL" in c) or "n/a" in c for c in claims)
+    text = (out / "claims.md").read_text()
+    assert text.startswith("Claims of the paper at budget `smoke` (seeds, i.e. training sessions, per study: "
+                           "table1 2, local_minima 2, novelty_1d 2)")  # fmt: skip
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "verdict" not in line]
+    assert len(rows) == 15
+    for row in rows:  # claim | paper | ours | seeds | passes when | verdict: 2 seeds give no verdict
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert len(cells) == 6 and cells[3] == "2" and cells[5] == "not enough seeds (2 < 5)", row
+        assert "PASS" not in row and "FAIL" not in row
+    # every table states its budget and seeds
+    assert "budget `smoke`, mean (std) over 2 seeds" in (out / "table1.md").read_text()
+    assert (out / "table1.tex").read_text().startswith("% budget smoke, 2 seeds\n")
+    assert set(table["budget"]) == {"smoke"} and set(pd.read_csv(out / "runs.csv")["budget"]) == {"smoke"}
+    assert "at budget `smoke`, 2 seeds" in (out / "learning.md").read_text()
+    assert "budget `smoke`" in (out / "gentle" / "claims.md").read_text()
     readme = (out / "README.md").read_text()
-    assert "budget: `smoke`" in readme
+    assert "budget: `smoke`; seeds per study: table1 2, local_minima 2, novelty_1d 2" in readme
     for study in reproduce.STUDY_NAMES:
         assert f"- `{study}` (" in readme and "python -m pipelines.sweep " in readme
+    assert "'seed=range(2)'" in readme and " seed=range(" not in readme  # the commands paste into a shell
 
 
 def test_table1_comes_from_finished_evaluation_runs(smoke_run):
@@ -91,13 +103,17 @@ def test_novelty_1d_comes_from_tracked_runs(smoke_run):
 def test_each_study_logs_its_outputs_to_its_parent_run(smoke_run):
     out, uri = smoke_run
     client = MlflowClient(tracking_uri=uri)
-    expected = {"paper": {"table1.md", "collisions.png", "trajectories.png"}, "paper_local_minima": {"local_minima.png"},
-                "paper_novelty_1d": {"novelty_1d.png"}, "paper_gentle": {"gentle"},
-                "paper_noncooperative": {"noncooperative"}, "paper_episode_label": {"episode_label"}}  # fmt: skip
+    # one experiment per study and budget: the smoke run's beside, never inside, the paper's
+    expected = {"paper_smoke": {"table1.md", "collisions.png", "trajectories.png"},
+                "paper_local_minima_smoke": {"local_minima.png"}, "paper_novelty_1d_smoke": {"novelty_1d.png"},
+                "paper_gentle_smoke": {"gentle"}, "paper_noncooperative_smoke": {"noncooperative"},
+                "paper_episode_label_smoke": {"episode_label"}}  # fmt: skip
+    assert client.get_experiment_by_name("paper") is None
     for experiment, files in expected.items():
         found = client.get_experiment_by_name(experiment)
-        parents = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")
-        logged = {a.path.removeprefix("results/") for a in client.list_artifacts(parents[0].info.run_id, "results")}
+        (parent,) = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")
+        assert parent.info.status == "FINISHED" and parent.data.tags["budget"] == "smoke"
+        logged = {a.path.removeprefix("results/") for a in client.list_artifacts(parent.info.run_id, "results")}
         assert files | {"claims.md", "README.md"} <= logged, experiment
 
 
@@ -130,8 +146,8 @@ def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
 def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_episodes(smoke_run):
     out, uri = smoke_run
     client = MlflowClient(tracking_uri=uri)
-    studies = (("", "paper", 2), ("gentle", "paper_gentle", 2), ("noncooperative", "paper_noncooperative", 2),
-               ("episode_label", "paper_episode_label", 1))  # fmt: skip
+    studies = (("", "paper_smoke", 2), ("gentle", "paper_gentle_smoke", 2),
+               ("noncooperative", "paper_noncooperative_smoke", 2), ("episode_label", "paper_episode_label_smoke", 1))  # fmt: skip
     for folder, experiment, models in studies:
         summary = pd.read_csv(out / folder / "learning.csv")
         expected = [("aware", "noise"), ("aware", "train"), ("unaware", "noise"), ("unaware", "train")][-2 * models :]
@@ -181,7 +197,7 @@ def test_learning_finds_its_runs_instead_of_running_them_again(smoke_run, tmp_pa
     ]
     plan = sweep.plan(study.overrides("smoke", 2, 1, extra), prepare=False)
     client = MlflowClient(tracking_uri=uri)
-    experiment = client.get_experiment_by_name("paper").experiment_id
+    experiment = client.get_experiment_by_name("paper_smoke").experiment_id
 
     def counterparts() -> set[str]:
         return {r.info.run_id for kind in learning.COUNTERPARTS.values()

@@ -25,7 +25,7 @@ def test_every_study_plans_without_writing(name, tmp_path):
     study = reproduce.load_study(name)
     assert set(study.seeds) == set(study.budget) == set(reproduce.BUDGETS)
     plan = sweep.plan(study.overrides("smoke", study.seeds["smoke"], 1, paths(tmp_path)), prepare=False)
-    assert plan.settings["experiment"] == study.experiment
+    assert plan.settings["experiment"] == f"{study.experiment}_smoke"  # one experiment per study and budget
     start = study.seed_start
     assert {spec.job.seed for spec in plan.jobs} == set(range(start, start + study.seeds["smoke"]))
     assert list(tmp_path.iterdir()) == []  # prepare=False creates nothing

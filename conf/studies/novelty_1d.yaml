@@ -4,7 +4,8 @@ experiment: paper_novelty_1d
 role: paper
 sweep: [task=novelty_1d]
 seeds: {smoke: 2, quick: 3, paper: 5}
+# (budget= changes no 1-D job; it names the budget on the study's MLflow runs)
 budget:
-  smoke: [novelty_1d.steps=100]
-  quick: [novelty_1d.steps=800]
-  paper: []
+  smoke: [budget=smoke, novelty_1d.steps=100]
+  quick: [budget=quick, novelty_1d.steps=800]
+  paper: [budget=paper]
