@@ -17,6 +17,7 @@ The rule, which of its cases applied, and the seed are written into the figures'
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -141,8 +142,9 @@ def draw(aware, unaware, env_config: EnvConfig, weights: CostWeights, out: Path,
     for ax, record, name in ((axes[0], a, "aware"), (axes[1], u, "unaware (lambda_v = 0)")):
         outcome = "collision" if record.collision else "goal" if record.goal_reached else "timeout"
         plot_episode(record, ax=ax, title=f"{name}: {outcome} after {record.num_steps * record.dt:.1f} s")
-    fig.suptitle(f"The same noisy episode, seed {seed}: {rule}\nchosen by this rule, {RULE}"
-                 + (f"\n{stamp}" if stamp else ""), fontsize=9)  # fmt: skip
+    caption = [f"The same noisy episode, seed {seed}" + (f" ({stamp})" if stamp else "") + f": {rule}",
+               *textwrap.wrap(f"Chosen by the rule: {RULE}.", 130)]  # fmt: skip
+    fig.suptitle("\n".join(caption), fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "trajectories.png", dpi=100)
     plt.close(fig)

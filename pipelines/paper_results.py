@@ -126,9 +126,10 @@ def plot_collisions(runs, path: Path, stamp: str = "") -> None:
     for ax, (y, ylabel, title) in zip(axes, panels, strict=True):
         sns.barplot(data=runs, x="scenario", y=y, hue="model", order=order, hue_order=hue_order,
                     errorbar=("ci", 95), seed=0, ax=ax)  # fmt: skip
-        for bars in ax.containers:
+        for bars in ax.containers:  # on a white box, readable over the CI line
             ax.bar_label(bars, labels=["" if np.isnan(v) else f"{v:.2g}" for v in bars.datavalues], fontsize=7,
-                         padding=2)  # fmt: skip
+                         padding=2, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85})  # fmt: skip
+        ax.set_ylim(bottom=0)  # rates and times are >= 0: a zero bar's label sits on the axis
         ax.set_ylabel(ylabel)
         ax.set_title(title)
     for ax in axes:

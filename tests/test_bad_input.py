@@ -120,7 +120,7 @@ CASES = [
     case("sweep", ["layout=easy", "layout.options.robot_goal=[1]"], r"reset option 'robot_goal' must have shape \(2,\)", "layout-goal-wrong-shape"),
     case("sweep", ["task=novelty_1d", "novelty_1d.steps=0"], r"novelty_1d\.steps must be an integer >= 1, got 0", "novelty-no-steps"),
     # --- sweep: an empty sweep, outputs outside the project, foreign _target_
-    case("sweep", ["seed=range(0)"], r"the sweep is empty: seed=range\(0\) gives no values.*e\.g\. seed=range\(3\)", "empty-sweep"),
+    case("sweep", ["seed=range(0)"], r"the sweep is empty: seed=range\(0\) gives no values.*e\.g\. 'seed=range\(3\)'", "empty-sweep"),
     case("sweep", ["paths.cache={outside}/cache"], r"the cache location '{outside}/cache' " + OUTSIDE_HINT, "cache-outside"),
     # The cache is in {tmp} and valid: it must not be created before the artifact root is refused.
     case("sweep", ["tracking.artifact_root={outside}/artifacts"], r"the MLflow artifact location '{outside}/artifacts' " + OUTSIDE_HINT, "artifacts-outside"),
