@@ -31,7 +31,7 @@ def signature(kind: str, keyed: dict[str, Any]) -> Signature:
         aware = bool(t.get("lambda_var_start") or t.get("lambda_var_end"))
         return (kind, t.get("num_cycles"), t.get("episodes_per_cycle"), t.get("train_steps_per_cycle"), aware,
                 env.get("pedestrian"))  # fmt: skip
-    if kind == "evaluate":
+    if kind in ("evaluate", "detect"):
         return (kind, keyed.get("eval_episodes"), bool(keyed.get("eval_lambda_var")), env.get("pedestrian"))
     if kind == "novelty_1d":
         return (kind, keyed.get("samples"), keyed.get("steps"), keyed.get("dropout_samples"))
@@ -76,7 +76,7 @@ def _duration(seconds: float) -> str:
 
 def estimate(plan) -> tuple[int, int, str]:
     """(jobs cached, jobs to compute, the estimate of the time to compute them as words)."""
-    groups = (plan.trains, plan.evaluations)  # trainings run before evaluations
+    groups = (plan.trains, plan.evaluations + plan.detections)  # trainings run before what reads them
     todo = [[spec for spec in group if not is_cached(spec)] for group in groups]
     count = sum(len(t) for t in todo)
     cached = len(plan.jobs) - count
@@ -131,6 +131,8 @@ def plan_lines(name: str, plan) -> list[str]:
     """The plan of one study: what it runs, jobs planned, cached and to compute, and the time estimate."""
     cached, todo, text = estimate(plan)
     kinds = f"{len(plan.trains)} training(s), {len(plan.evaluations)} evaluation(s)"
+    if plan.detections:
+        kinds += f", {len(plan.detections)} detection(s)"
     if plan.trains and plan.trains[0].kind == "novelty_1d":
         kinds = f"{len(plan.trains)} 1-D session(s)"
     return [f"plan {name}: {describe(plan)}",

@@ -383,12 +383,12 @@ def aggregate_all(plans: dict[str, sweep.Plan], out: Path, budget: str = "?") ->
         folder / "runs.csv", index=False
     )
     written.append("episode_label/runs.csv")
-    written += diagnosis_all(plans, out)
+    written += diagnosis_all(plans, out, budget)
     return written
 
 
-def diagnosis_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
-    """``out/diagnosis/``: one table per diagnosis study and the AUROC figure of them all."""
+def diagnosis_all(plans: dict[str, sweep.Plan], out: Path, budget: str = "?") -> list[str]:
+    """``out/diagnosis/``: one table per diagnosis study and the AUROC figure of them all (titles name ``budget``)."""
     from pipelines import diagnosis
 
     folder = out / "diagnosis"
@@ -401,8 +401,10 @@ def diagnosis_all(plans: dict[str, sweep.Plan], out: Path) -> list[str]:
         by = study.diagnosis["by"]
         rows = diagnosis.load(plan, plan.settings["tracking_uri"], plan.settings["experiment"])
         hypothesis = name.removeprefix("diagnosis_")
-        diagnosis.write(diagnosis.summarize(rows, by), by, study.diagnosis["title"], folder / hypothesis)
-        frames[study.diagnosis["title"].split(":")[0]] = (rows, by)
+        seeds = len({spec.job.seed for spec in plan.trains})
+        title = f"{study.diagnosis['title']} (reproduce budget `{budget}`, {seeds} seeds)"
+        diagnosis.write(diagnosis.summarize(rows, by), by, title, folder / hypothesis)
+        frames[f"{study.diagnosis['title'].split(':')[0]}, budget {budget}"] = (rows, by)
         written.append(f"diagnosis/{hypothesis}.md")
     if frames:
         diagnosis.plot_auroc(frames, folder / "auroc.png")

@@ -1,3 +1,4 @@
+name: diagnosis   # the budget's name, tagged on every MLflow run (budget=...)
 # The diagnosis's sessions: 12 cycles x 64 episodes (about 45,000 steps of experience, near the
 # paper's own bound of ~37,500 decisions: 20 minutes of training at 32 ms per decision).
 num_cycles: 12
