@@ -52,7 +52,7 @@ def test_reproduce_experiments_are_per_study_and_budget():
     assert study.experiment_for("smoke") == "paper_smoke"
     assert "study=paper_quick" in study.overrides("quick", 3, 1, [])
     command = progress.shell_command("pipelines.sweep", study.overrides("quick", 3, 1, []))
-    assert " 'seed=range(3)' " in command and " +scenario=all " in command  # pastes into a shell as it is
+    assert " 'seed=range(0,3)' " in command and " +scenario=all " in command  # pastes into a shell as it is
 
 
 # -- 2: Ctrl-C --------------------------------------------------------------------------------------

@@ -56,7 +56,7 @@ def test_every_output_is_written(smoke_run):
     assert "budget: `smoke`; seeds per study: table1 2, local_minima 2, novelty_1d 2" in readme
     for study in reproduce.STUDY_NAMES:
         assert f"- `{study}` (" in readme and "python -m pipelines.sweep " in readme
-    assert "'seed=range(2)'" in readme and " seed=range(" not in readme  # the commands paste into a shell
+    assert "'seed=range(0,2)'" in readme and " seed=range(" not in readme  # the commands paste into a shell
 
 
 def test_table1_comes_from_finished_evaluation_runs(smoke_run):
