@@ -58,7 +58,7 @@ def _axis_size(override) -> int:
             values = len(sweep.list)
         else:
             raise ConfigError(f"{override.input_line!r}: only choice (a,b,c) and range(...) sweeps can be "
-                              "expanded; list the values, e.g. seed=0,1,2 or seed=range(3)")  # fmt: skip
+                              "expanded; list the values, e.g. seed=0,1,2 or 'seed=range(3)'")  # fmt: skip
     if override.key_or_group == "scenario" and "all" in _values(override):
         values += (len(SCENARIOS) - 1) * _values(override).count("all")
     return values
@@ -73,10 +73,26 @@ def _values(override) -> list[str]:
     return [str(v) for v in sweep.list] if isinstance(sweep, ChoiceSweep) else []
 
 
+#: The models a sweep over every scenario (``+scenario=all``) compares when no ``model=`` is given.
+DEFAULT_MODELS = ("aware", "unaware")
+
+
+def runs_both_models(parsed) -> bool:
+    """True for ``+scenario=all`` with no model chosen: the paper's sweep, which compares both models
+    (:data:`DEFAULT_MODELS` become one more axis of the sweep)."""
+    every_scenario = any(o.key_or_group == "scenario" and "all" in _values(o) for o in parsed)
+    model_chosen = any(o.key_or_group == "model" for o in parsed)
+    navigation = all(_values(o) == ["navigation"] for o in parsed if o.key_or_group == "task")
+    return every_scenario and not model_chosen and navigation
+
+
 def sweep_size(overrides: list[str]) -> tuple[int, list[tuple[str, int]]]:
     """(number of combinations, [(override, values) of each one that does not give exactly one value]),
     without expanding any."""
-    axes = [(text, _axis_size(o)) for text, o in zip(overrides, _parse(overrides), strict=True)]
+    parsed = _parse(overrides)
+    axes = [(text, _axis_size(o)) for text, o in zip(overrides, parsed, strict=True)]
+    if runs_both_models(parsed):
+        axes.append((f"model={','.join(DEFAULT_MODELS)} (the default with +scenario=all)", len(DEFAULT_MODELS)))
     return math.prod(n for _, n in axes), [(text, n) for text, n in axes if n != 1]
 
 
@@ -86,7 +102,8 @@ def first_combination(overrides: list[str]) -> list[str] | None:
     from hydra.core.override_parser.types import RangeSweep
 
     combo = []
-    for override in _parse(overrides):
+    parsed = _parse(overrides)
+    for override in parsed:
         key = override.get_key_element()
         if override.is_sweep_override() and isinstance(override.value(), RangeSweep):
             if _axis_size(override) == 0:
@@ -101,6 +118,8 @@ def first_combination(overrides: list[str]) -> list[str] | None:
         if override.key_or_group == "scenario" and value == "all":
             value = SCENARIOS[0]
         combo.append(f"{key}={value}")
+    if runs_both_models(parsed):
+        combo.append(f"model={DEFAULT_MODELS[0]}")
     return combo
 
 
@@ -111,7 +130,7 @@ def check_sweep(overrides: list[str]) -> list[str]:
     if size == 0:
         empty = [text for text, n in axes if n == 0]
         raise ConfigError(f"the sweep is empty: {' '.join(empty)} gives no values, so there is no job to run; "
-                          "give every swept key at least one value, e.g. seed=range(3) or seed=0,1,2")  # fmt: skip
+                          "give every swept key at least one value, e.g. 'seed=range(3)' or seed=0,1,2")  # fmt: skip
     cfg = compose_config(first := first_combination(overrides))
     limit = cfg.get("max_jobs")
     if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:

@@ -454,13 +454,14 @@ def check_output_locations(cfg: DictConfig) -> None:
 
 
 def check_results_location(cfg: DictConfig) -> Path:
-    """``<paths.results>/<study>``, the folder ``pipelines.aggregate`` writes, after checking it."""
+    """``<paths.results>/aggregate/<study>``, the folder ``pipelines.aggregate`` writes (git-ignored in the
+    checkout, apart from the committed results), after checking it."""
     allow = allows_external(cfg)
     study = check_name(cfg.study, "study")
     results = Path(str(cfg.paths.results)).expanduser()
     check_output_location(results, "results", allow)
-    check_output_location(results / study, "results", allow)
-    return results / study
+    check_output_location(results / "aggregate" / study, "results", allow)
+    return results / "aggregate" / study
 
 
 #: Tracking URIs the pipeline uses: a local SQLite file, a local file store, an MLflow server, or one of

@@ -108,29 +108,11 @@ def expand_overrides(overrides: list[str]) -> list[list[str]]:
         if override.key_or_group == "scenario":
             values = [s for v in values for s in (SCENARIOS if v == "all" else [v])]
         axes.append([f"{key}={v}" for v in values])
-    if _runs_both_models(parsed):
+    from pipelines.checks import DEFAULT_MODELS, runs_both_models
+
+    if runs_both_models(parsed):
         axes.append([f"model={m}" for m in DEFAULT_MODELS])
     return [list(combo) for combo in itertools.product(*axes)] if axes else [[]]
-
-
-#: The models a sweep over every scenario (``+scenario=all``) compares when no ``model=`` is given.
-DEFAULT_MODELS = ("aware", "unaware")
-
-
-def _runs_both_models(parsed) -> bool:
-    """True for ``+scenario=all`` with no model chosen: the paper's sweep, which compares both models."""
-    every_scenario = any(o.key_or_group == "scenario" and "all" in _values(o) for o in parsed)
-    model_chosen = any(o.key_or_group == "model" for o in parsed)
-    navigation = all(_values(o) == ["navigation"] for o in parsed if o.key_or_group == "task")
-    return every_scenario and not model_chosen and navigation
-
-
-def _values(override) -> list[str]:
-    return (
-        list(override.sweep_string_iterator())
-        if override.is_sweep_override()
-        else [override.get_value_element_as_str()]
-    )
 
 
 def plan(overrides: list[str], prepare: bool = True) -> Plan:

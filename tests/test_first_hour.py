@@ -189,9 +189,11 @@ def test_make_reproduce_with_a_bad_budget_is_refused_before_drawing_anything(tmp
         pytest.skip("make is not installed")
     # In an empty folder with the project's Makefile: whatever the recipe draws lands in tmp_path.
     venv = BIN.parent
-    proc = subprocess.run([make, "-f", str(ROOT / "Makefile"), "reproduce", "BUDGET=fast", f"VENV={venv}",
-                           "-o", f"{venv}/.safenav-installed"], cwd=tmp_path, env=ENV, text=True,
-                          capture_output=True, timeout=120)  # fmt: skip
+    built = [
+        a for stamp in ("installed", "ga3c-installed", "ga3c-converted") for a in ("-o", f"{venv}/.safenav-{stamp}")
+    ]
+    proc = subprocess.run([make, "-f", str(ROOT / "Makefile"), "reproduce", "BUDGET=fast", f"VENV={venv}", *built],
+                          cwd=tmp_path, env=ENV, text=True, capture_output=True, timeout=120)  # fmt: skip
     assert proc.returncode != 0
     assert "unknown budget 'fast'; valid: ['paper', 'quick', 'smoke']" in proc.stderr
     assert list(tmp_path.iterdir()) == []  # no docs/episode.png, no results
