@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -51,8 +52,9 @@ def test_reproduce_experiments_are_per_study_and_budget():
     assert study.experiment_for("paper") == "paper"
     assert study.experiment_for("smoke") == "paper_smoke"
     assert "study=paper_quick" in study.overrides("quick", 3, 1, [])
-    command = progress.shell_command("pipelines.sweep", study.overrides("quick", 3, 1, []))
-    assert " 'seed=range(0,3)' " in command and " +scenario=all " in command  # pastes into a shell as it is
+    overrides = study.overrides("quick", 3, 1, [])
+    command = progress.shell_command("pipelines.sweep", overrides)
+    assert " 'seed=range(0,3)' " in command and shlex.split(command)[3:] == overrides  # pastes into a shell
 
 
 # -- 2: Ctrl-C --------------------------------------------------------------------------------------
