@@ -150,7 +150,7 @@ CASES = [
     case("sweep", ["seed=shuffle(range(1000000000))"], r"the sweep has 1000000000 combinations", "a-billion-seeds-shuffled"),
     case("sweep", ["seed=range(1000000000)"], r"the sweep has 1000000000 combinations \(1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000; .*max_jobs=1000000000", "a-billion-seeds"),
     case("sweep", ["model=aware,unaware", "seed=range(1500)"], r"the sweep has 3000 combinations \(2 from model=aware,unaware x 1500 from seed=range\(1500\)\), more than max_jobs=2000", "product-above-the-limit"),
-    case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=9"], r"the sweep has 10 combinations \(5 from \+scenario=all x 2 from seed=range\(2\)\), more than max_jobs=9", "scenario-all-counts-five"),
+    case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=19"], r"the sweep has 20 combinations \(5 from \+scenario=all x 2 from seed=range\(2\) x 2 from model=aware,unaware \(the default with \+scenario=all\)\), more than max_jobs=19", "scenario-all-counts-five-and-both-models"),
     case("sweep", ["max_jobs=0"], r"max_jobs must be an integer >= 1, got 0", "max-jobs-zero"),
     case("sweep", ["max_jobs=many"], r"max_jobs must be an integer >= 1, got 'many'", "max-jobs-not-a-number"),
     case("sweep", ["n_jobs=-100"], r"n_jobs=-100 leaves no worker on this \d+-core machine .*e\.g\. n_jobs=-1", "n_jobs-far-below-the-cores"),
