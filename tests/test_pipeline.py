@@ -105,7 +105,10 @@ def test_aggregate_writes_tables(finished_sweep):
         ("seed=abc", "seed must be an integer >= 0, got 'abc'"),
         ("budget.eval_episodes=-5", "budget.eval_episodes must be an integer >= 1, got -5"),
         ("model.ensemble.keep_prob=1.5", r"keep_prob must lie in (0, 1]"),
-        ("budget=tiny", "Valid options for 'budget': chosen, diag_10k, diag_160k, diag_640k, diagnosis, paper, quick, smoke"),
+        (
+            "budget=tiny",
+            "Valid options for 'budget': chosen, diag_10k, diag_160k, diag_640k, diagnosis, paper, quick, smoke",
+        ),
     ],
 )
 def test_bad_input_exits_2_before_writing(tmp_path, capsys, override, message):
