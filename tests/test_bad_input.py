@@ -120,7 +120,7 @@ CASES = [
     case("sweep", ["layout=easy", "layout.options.robot_goal=[1]"], r"reset option 'robot_goal' must have shape \(2,\)", "layout-goal-wrong-shape"),
     case("sweep", ["task=novelty_1d", "novelty_1d.steps=0"], r"novelty_1d\.steps must be an integer >= 1, got 0", "novelty-no-steps"),
     # --- sweep: an empty sweep, outputs outside the project, foreign _target_
-    case("sweep", ["seed=range(0)"], r"the sweep is empty: seed=range\(0\) gives no values.*e\.g\. seed=range\(3\)", "empty-sweep"),
+    case("sweep", ["seed=range(0)"], r"the sweep is empty: seed=range\(0\) gives no values.*e\.g\. 'seed=range\(3\)'", "empty-sweep"),
     case("sweep", ["paths.cache={outside}/cache"], r"the cache location '{outside}/cache' " + OUTSIDE_HINT, "cache-outside"),
     # The cache is in {tmp} and valid: it must not be created before the artifact root is refused.
     case("sweep", ["tracking.artifact_root={outside}/artifacts"], r"the MLflow artifact location '{outside}/artifacts' " + OUTSIDE_HINT, "artifacts-outside"),
@@ -150,7 +150,7 @@ CASES = [
     case("sweep", ["seed=shuffle(range(1000000000))"], r"the sweep has 1000000000 combinations", "a-billion-seeds-shuffled"),
     case("sweep", ["seed=range(1000000000)"], r"the sweep has 1000000000 combinations \(1000000000 from seed=range\(1000000000\)\), more than max_jobs=2000; .*max_jobs=1000000000", "a-billion-seeds"),
     case("sweep", ["model=aware,unaware", "seed=range(1500)"], r"the sweep has 3000 combinations \(2 from model=aware,unaware x 1500 from seed=range\(1500\)\), more than max_jobs=2000", "product-above-the-limit"),
-    case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=9"], r"the sweep has 10 combinations \(5 from \+scenario=all x 2 from seed=range\(2\)\), more than max_jobs=9", "scenario-all-counts-five"),
+    case("sweep", ["+scenario=all", "seed=range(2)", "max_jobs=19"], r"the sweep has 20 combinations \(5 from \+scenario=all x 2 from seed=range\(2\) x 2 from model=aware,unaware \(the default with \+scenario=all\)\), more than max_jobs=19", "scenario-all-counts-five-and-both-models"),
     case("sweep", ["max_jobs=0"], r"max_jobs must be an integer >= 1, got 0", "max-jobs-zero"),
     case("sweep", ["max_jobs=many"], r"max_jobs must be an integer >= 1, got 'many'", "max-jobs-not-a-number"),
     case("sweep", ["n_jobs=-100"], r"n_jobs=-100 leaves no worker on this \d+-core machine .*e\.g\. n_jobs=-1", "n_jobs-far-below-the-cores"),
@@ -388,7 +388,8 @@ def test_bad_input_is_refused_clearly_and_writes_nothing(kind, payload, pattern,
         if not (kind == "reproduce" and err.startswith("usage:")):  # argparse's own errors follow its usage line
             assert err.startswith("error: ") and "\n" not in err, captured.err  # one paragraph
         assert re.search(pattern, err, flags=re.MULTILINE), err
-        assert captured.out == ""
+        # nothing on stdout but the line that says planning has begun
+        assert all(line.startswith(f"{kind}: planning") for line in captured.out.splitlines()), captured.out
     else:
         with pytest.raises(ValueError) as info:
             payload()
