@@ -56,3 +56,47 @@ def departures(setting: Path) -> list[str]:
         if line.startswith("#") and text.lower().startswith("departure:"):
             found.append(text.split(":", 1)[1].strip())
     return found
+
+
+def restate(folder: Path, budget: str) -> Path:
+    """Rewrite ``folder/claims.md`` from the folder's own CSVs (runs, local minima, 1-D novelty) by the current rules.
+
+    The CSVs name the MLflow run of every row, so the claims stay traceable; this
+    re-judges an earlier run's numbers without recomputing them.
+    """
+    import pandas as pd
+
+    from pipelines import paper_results
+
+    runs = pd.read_csv(folder / "runs.csv")
+    optional = {name: pd.read_csv(folder / f"{name}.csv") if (folder / f"{name}.csv").is_file() else None
+                for name in ("local_minima", "novelty_1d")}  # fmt: skip
+    seeds = {"table1": int(runs["seed"].nunique())}
+    for name, frame in optional.items():
+        if frame is not None:
+            seeds[name] = int(frame["seed"].nunique())
+    rows = paper_results.claims(runs, paper_results.table1(runs), optional["local_minima"], optional["novelty_1d"])
+    note = (f"Re-judged from this folder's runs.csv, local_minima.csv and novelty_1d.csv (every row names its MLflow "
+            f"run) by `python -m pipelines.comparison restate {folder.name} --budget {budget}`.\n\n")  # fmt: skip
+    path = folder / "claims.md"
+    path.write_text(paper_results.claims_intro(budget, seeds) + note
+                    + "\n".join(paper_results.CLAIMS_HEADER + rows) + "\n")  # fmt: skip
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Re-judge a results folder's claims by the current rules.")
+    parser.add_argument("command", choices=("restate",))
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--budget", required=True, help="the budget the folder's runs were made at")
+    args = parser.parse_args(argv)
+    if not (args.folder / "runs.csv").is_file():
+        parser.error(f"{args.folder} has no runs.csv (a results folder of pipelines.reproduce has one)")
+    print(restate(args.folder, args.budget))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

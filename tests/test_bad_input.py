@@ -92,7 +92,7 @@ CASES = [
     case("sweep", ["model=nope"], r"Could not find 'model/nope'\. Valid options for 'model': aware, unaware\.", "unknown-model"),
     case("sweep", ["pedestrian=nope"], r"'pedestrian/nope'\. Valid options for 'pedestrian': ga3c, labrvo, noncooperative, rvo, static", "unknown-pedestrian"),
     case("sweep", ["model=aware,nope"], r"'model/nope'\. Valid options for 'model': aware, unaware", "unknown-model-in-sweep-axis"),
-    case("sweep", ["+scenario=bogus"], r"'scenario/bogus'\. Valid options for 'scenario': all, dropped, mask_pos, mask_vel, noise, train", "unknown-scenario"),
+    case("sweep", ["+scenario=bogus"], r"'scenario/bogus'\. Valid options for 'scenario': all, behaviour_ga3c, behaviour_labrvo, behaviour_noncooperative, behaviour_rvo, behaviour_static, dropped, mask_pos, mask_vel, noise, train", "unknown-scenario"),
     case("sweep", ["env.nonsense=1"], r"'env' has no key 'nonsense'\. Keys that exist in 'env': crossing_angle, .*\bdt\b.*timing_jitter", "unknown-key"),
     # --- sweep: wrong types
     case("sweep", ["seed=abc"], r"seed must be an integer >= 0, got 'abc'", "seed-not-a-number"),
@@ -184,7 +184,7 @@ CASES = [
     case("sweep", ["+tracking.lock_timeout=5"], r"adds the key 'tracking\.lock_timeout', which nothing reads.*lock_timeout_s", "plus-typo-in-tracking"),
     case("sweep", ["+model.ensemble.dropout=0.5"], r"adds the key 'model\.ensemble\.dropout', which nothing reads.*keep_prob", "plus-typo-in-the-ensemble"),
     # --- reproduce
-    case("reproduce", ["--seeds", "1000000000"], r"^error: the sweep has 10000000000 combinations \(2 from model=aware,unaware x 5 from \+scenario=all x 1000000000 from seed=range\(0,1000000000\)\), more than max_jobs=2000", "a-billion-seeds"),
+    case("reproduce", ["--seeds", "1000000000"], r"^error: the sweep has 16000000000 combinations \(2 from model=aware,unaware x 8 from \+scenario=all,behaviour_noncooperative,behaviour_ga3c,behaviour_static x 1000000000 from seed=range\(0,1000000000\)\), more than max_jobs=2000", "a-billion-seeds"),
     case("reproduce", ["max_jobs=3"], r"^error: the sweep has \d+ combinations .* more than max_jobs=3", "max-jobs-below-a-study"),
     case("reproduce", ["--n-jobs", "-100"], r"^error: n_jobs=-100 leaves no worker", "n_jobs-far-below-the-cores"),
     case("reproduce", ["--out", "{root}/README.md"], r"^error: the --out location '.*README\.md' is not a folder", "out-is-a-file"),

@@ -100,7 +100,7 @@ def test_aggregate_writes_tables(finished_sweep):
 @pytest.mark.parametrize(
     "override, message",
     [
-        ("scenario=nosie", "Could not find 'scenario/nosie'. Valid options for 'scenario': all, dropped"),
+        ("scenario=nosie", "Could not find 'scenario/nosie'. Valid options for 'scenario': all, behaviour_ga3c, behaviour_labrvo, behaviour_noncooperative, behaviour_rvo, behaviour_static, dropped"),
         ("colour=red", "Keys that exist"),
         ("seed=abc", "seed must be an integer >= 0, got 'abc'"),
         ("budget.eval_episodes=-5", "budget.eval_episodes must be an integer >= 1, got -5"),
@@ -131,7 +131,7 @@ def test_help_lists_groups_and_keys(capsys):
     out = capsys.readouterr().out
     for text in (
         "scenario",
-        "all, dropped, mask_pos, mask_vel, noise, train",
+        "all, behaviour_ga3c, behaviour_labrvo, behaviour_noncooperative, behaviour_rvo, behaviour_static, dropped, mask_pos, mask_vel, noise, train",
         "budget",
         "diagnosis, paper, quick, smoke",
         "n_jobs",

@@ -62,7 +62,7 @@ def test_every_output_is_written(smoke_run):
 def test_table1_comes_from_finished_evaluation_runs(smoke_run):
     out, uri = smoke_run
     runs = pd.read_csv(out / "runs.csv")
-    assert len(runs) == 2 * 2 * 5
+    assert len(runs) == 2 * 2 * 8  # the five paper scenarios and three behaviour shifts
     client = MlflowClient(tracking_uri=uri)
     for row in runs.itertuples():
         run = client.get_run(row.run_id)
