@@ -101,7 +101,7 @@ def write(summary, by: str, title: str, out: Path) -> None:
             flat[column] = list(values)
     pd.DataFrame(flat).to_csv(out.with_suffix(".csv"), index=False)
     cells = list(summary[by])
-    lines = [f"# {title}", "", "Means ± 95 % CI over the tuning seeds (seeds per cell in the last column).", "",
+    lines = [f"# {title}", "", "Means ± 95 % CI over seeds (seeds per cell in the last column; the diagnosis studies use the tuning seeds 100-104, the Table 1 studies the held-out seeds 0-19).", "",
              "## Fixed-state AUROC of the summed variance (aware model; corrupted against clean, same states)", "",
              f"| {by} | " + " | ".join(NOVEL) + " | seeds |", "|---" * (len(NOVEL) + 2) + "|"]  # fmt: skip
     for i, cell in enumerate(cells):

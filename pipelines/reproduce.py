@@ -290,7 +290,7 @@ Made by `{command.strip()}` (`make reproduce` runs it at the paper budget).
 - code: commit `{commit}`; job code hashes {", ".join(f"{k} `{code_version(k)}`" for k in ("train", "evaluate", "detect"))}
   (of `pipelines/runners.py` and the library modules each kind runs, part of every cache key: a commit
   with the same hashes computes the same numbers)
-- MLflow store: `{s["tracking_uri"]}`; every row of `runs.csv`, `local_minima.csv` and `novelty_1d.csv` names its run
+- MLflow store: `{_shown_uri(s["tracking_uri"])}`; every row of `runs.csv`, `local_minima.csv` and `novelty_1d.csv` names its run
 - wall time: {wall / 60:.1f} min on {os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()});
   jobs found in the cache cost no time here
 
@@ -312,6 +312,11 @@ Files: {", ".join(f"`{n}`" for n in written)}; `regional_uncertainty.png` and `t
         print(f"reproduce: {name}: {walls[name] / 60:.1f} min", flush=True)
     print(json.dumps({"wall_time_s": wall, "out": str(args.out)}))
     return 0
+
+
+def _shown_uri(uri: str) -> str:
+    """The tracking URI with the checkout's own path left out (no machine path goes into results/)."""
+    return uri.replace(str(ROOT), "<checkout>")
 
 
 def study_outputs(out: Path) -> dict[str, list[Path]]:
