@@ -113,7 +113,8 @@ def main() -> None:
                 t0 = time.perf_counter()
                 masks = model.draw_masks(cfg.num_dropout_samples * BATCH, gen)
                 t1 = time.perf_counter()
-                samples = model._compiled_samples(hist, valid, obs_t, masks)
+                shared = masks["input"] is None and masks["recurrent"] is None
+                samples = model._compiled_samples(hist, valid, obs_t, masks, shared)
                 t2 = time.perf_counter()
                 sample_mean_and_variance(samples)
                 t3 = time.perf_counter()
