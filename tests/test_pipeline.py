@@ -100,7 +100,10 @@ def test_aggregate_writes_tables(finished_sweep):
 @pytest.mark.parametrize(
     "override, message",
     [
-        ("scenario=nosie", "Could not find 'scenario/nosie'. Valid options for 'scenario': all, behaviour_ga3c, behaviour_labrvo, behaviour_noncooperative, behaviour_rvo, behaviour_static, dropped"),
+        (
+            "scenario=nosie",
+            "Could not find 'scenario/nosie'. Valid options for 'scenario': all, behaviour_ga3c, behaviour_labrvo, behaviour_noncooperative, behaviour_rvo, behaviour_static, dropped",
+        ),
         ("colour=red", "Keys that exist"),
         ("seed=abc", "seed must be an integer >= 0, got 'abc'"),
         ("budget.eval_episodes=-5", "budget.eval_episodes must be an integer >= 1, got -5"),

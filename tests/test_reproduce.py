@@ -70,7 +70,10 @@ def test_table1_comes_from_finished_evaluation_runs(smoke_run):
         assert run.data.metrics["eval/uncertainty_sum_var"] == row.uncertainty_sum_var
     table = pd.read_csv(out / "table1.csv").set_index("scenario")
     aware = runs[runs["model"] == "aware"].groupby("scenario")["uncertainty_sum_var"].mean()
-    assert table["ours_mean"].to_dict() == pytest.approx(aware.to_dict())
+    assert set(table.index) == {"train", "noise", "dropped", "mask_vel", "mask_pos"}  # behaviour shifts: own table
+    assert table["ours_mean"].to_dict() == pytest.approx(aware.loc[table.index].to_dict())
+    behaviour = (out / "behaviour.md").read_text()
+    assert all(f"| behaviour_{p} |" in behaviour for p in ("ga3c", "noncooperative", "static"))
 
 
 def test_local_minima_comes_from_the_training_runs_metric_history(smoke_run):
