@@ -10,18 +10,11 @@ models. The fixed-state AUROC does not apply: another pedestrian means other sta
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from pipelines.config import BEHAVIOUR_PREFIX
+from pipelines.paper_results import format_mean_ci as _fmt
 from pipelines.paper_results import mean_ci
-
-
-def _fmt(stats: tuple, digits: int = 3) -> str:
-    mean, _, ci, _ = stats
-    if math.isnan(mean):
-        return "n/a"
-    return f"{mean:.{digits}f}" + ("" if math.isnan(ci) else f" ± {ci:.{digits}f}")
 
 
 def write(runs, out: Path, stamp: str = "") -> bool:

@@ -22,14 +22,9 @@ import math
 from pathlib import Path
 
 from pipelines.paper_results import NOVEL, mean_ci
+from pipelines.paper_results import format_mean_ci as _fmt
 
 SCENARIOS = ("train", *NOVEL)
-
-
-def _fmt(mean: float, ci: float, digits: int = 2) -> str:
-    if math.isnan(mean):
-        return "n/a"
-    return f"{mean:.{digits}f}" + ("" if math.isnan(ci) else f" ± {ci:.{digits}f}")
 
 
 def load(plan, tracking_uri: str, experiment: str):
@@ -106,16 +101,16 @@ def write(summary, by: str, title: str, out: Path) -> None:
              f"| {by} | " + " | ".join(NOVEL) + " | seeds |", "|---" * (len(NOVEL) + 2) + "|"]  # fmt: skip
     for i, cell in enumerate(cells):
         r = summary.iloc[i]
-        lines.append(f"| {cell} | " + " | ".join(_fmt(r[f"auroc_{n}"][0], r[f"auroc_{n}"][2]) for n in NOVEL)
+        lines.append(f"| {cell} | " + " | ".join(_fmt(r[f"auroc_{n}"]) for n in NOVEL)
                      + f" | {r['seeds']} |")  # fmt: skip
     lines += ["", "## Table 1 ratios over training (aware model): on-policy, and on the fixed states", "",
               f"| {by} | summed variance, training | " + " | ".join(f"{n} on-policy / fixed" for n in NOVEL) + " |",
               "|---" * (len(NOVEL) + 2) + "|"]  # fmt: skip
     for i, cell in enumerate(cells):
         r = summary.iloc[i]
-        ratios = [f"{_fmt(r[f'ratio_{n}'][0], r[f'ratio_{n}'][2])} / {_fmt(r[f'fixed_ratio_{n}'][0], r[f'fixed_ratio_{n}'][2])}"
+        ratios = [f"{_fmt(r[f'ratio_{n}'])} / {_fmt(r[f'fixed_ratio_{n}'])}"
                   for n in NOVEL]  # fmt: skip
-        lines.append(f"| {cell} | {_fmt(r['var_train'][0], r['var_train'][2], 4)} | " + " | ".join(ratios) + " |")
+        lines.append(f"| {cell} | {_fmt(r['var_train'], 4)} | " + " | ".join(ratios) + " |")
     lines += ["", "## Collisions and goals, aware / unaware", "",
               f"| {by} | experience steps | " + " | ".join(f"{s}: collisions" for s in SCENARIOS)
               + " | train: goals | noise: goals |", "|---" * (len(SCENARIOS) + 4) + "|"]  # fmt: skip
@@ -124,7 +119,7 @@ def write(summary, by: str, title: str, out: Path) -> None:
 
         def pair(metric: str, scenario: str, row=r) -> str:
             a, u = row[f"aware_{metric}_{scenario}"], row[f"unaware_{metric}_{scenario}"]
-            return f"{_fmt(a[0], a[2])} / {_fmt(u[0], u[2])}"
+            return f"{_fmt(a)} / {_fmt(u)}"
 
         steps = r["experience_steps"]
         lines.append(f"| {cell} | {'n/a' if math.isnan(steps) else f'{steps:,.0f}'} | "

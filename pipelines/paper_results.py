@@ -55,6 +55,14 @@ def mean_ci(values) -> tuple[float, float, float, int]:
     return float(v.mean()), std, ci, len(v)
 
 
+def format_mean_ci(stats: tuple[float, float, float, int], digits: int = 2) -> str:
+    """``mean ± CI`` of a :func:`mean_ci` tuple, both to ``digits`` decimals ("n/a" without a mean)."""
+    mean, _, ci, _ = stats
+    if math.isnan(mean):
+        return "n/a"
+    return f"{mean:.{digits}f}" + ("" if math.isnan(ci) else f" ± {ci:.{digits}f}")
+
+
 def table1(runs):
     import pandas as pd
 
