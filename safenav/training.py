@@ -44,7 +44,17 @@ from safenav.mpc import CostWeights, LinearSchedule
 from safenav.novelty import CorruptObservationVector, ObservationCorruption
 from safenav.sim import EnvConfig
 
-__all__ = ["LABELS", "EpisodeBatch", "ExperienceSet", "TrainConfig", "TrainingDiverged", "rollout", "train_session"]
+__all__ = [
+    "LABELS",
+    "STAGES",
+    "EpisodeBatch",
+    "ExperienceSet",
+    "Session",
+    "TrainConfig",
+    "TrainingDiverged",
+    "rollout",
+    "train_session",
+]
 
 LABELS = ("episode", "horizon")
 
@@ -274,13 +284,24 @@ def train_members(
     config: TrainConfig,
     rng: np.random.Generator,
     generator: torch.Generator,
+    boot: np.ndarray | None = None,
 ) -> float:
-    """Resample and retrain every member on its own bootstrap sample; return the mean training loss."""
+    """Retrain every member on its own bootstrap sample ``boot`` ``(M, n)`` of the experience (drawn from ``rng``
+    when None); return the mean training loss."""
     if len(experience) == 0:
         raise ValueError("the experience set is empty: add episodes (ExperienceSet.add) before training")
     inputs, position, _, _ = experience.arrays()
     labels = experience.labels(config.label, config.label_horizon)
-    boot = bootstrap_indices(len(labels), ensemble.config.num_members, rng)  # (M, n)
+    if boot is None:
+        boot = bootstrap_indices(len(labels), ensemble.config.num_members, rng)
+    elif (
+        boot.ndim != 2
+        or boot.shape[0] != ensemble.config.num_members
+        or boot.size
+        and not (boot.min() >= 0 and boot.max() < len(labels))
+    ):
+        raise ValueError(f"boot must be ({ensemble.config.num_members}, n) indices into the {len(labels)} steps "
+                         f"of the experience, got shape {boot.shape}")  # fmt: skip
     pos_weight = torch.ones(ensemble.config.num_members, 1)
     if config.class_balance:
         positives = labels[boot].sum(axis=1)
@@ -322,6 +343,158 @@ class SessionResult:
     cycles: list[dict[str, float]] = field(default_factory=list)
 
 
+#: The stages of a cycle, in order: the pipeline's collect -> resample -> train.
+STAGES = ("collect", "resample", "train")
+
+
+class Session:
+    """One training session, cycle by cycle, in the stages of a cycle (:data:`STAGES`).
+
+    ``collect`` runs the cycle's episodes with the current MPC and adds them to the
+    experience set, ``resample`` draws each member's bootstrap sample of it, and
+    ``train`` retrains the members on those samples. Each stage draws on its own part
+    of the session's random state, in that order, so a session resumed from
+    :meth:`state` (and the batches it collected) computes the same numbers as one run
+    straight through.
+    """
+
+    def __init__(
+        self,
+        seed: int,
+        env_config: EnvConfig | None = None,
+        ensemble_config: EnsembleConfig | None = None,
+        config: TrainConfig | None = None,
+        episode_options: dict | None = None,
+    ) -> None:
+        self.env_config = env_config or EnvConfig()
+        self.ensemble_config = ensemble_config or EnsembleConfig()
+        self.config = config or TrainConfig()
+        self.episode_options = episode_options
+        seq = np.random.SeedSequence(seed)
+        init_seed, dropout_seed, data_seed, self.env_seed = (int(s.generate_state(1)[0]) for s in seq.spawn(4))
+        self.ensemble = LSTMEnsemble(self.ensemble_config, generator=torch.Generator().manual_seed(init_seed))
+        self.ensemble.eval()
+        self.generator = torch.Generator().manual_seed(dropout_seed)
+        self.rng = np.random.default_rng(data_seed)
+        # foreach: one update for all weight tensors, the same numbers as the per-tensor loop.
+        self.optimizer = torch.optim.Adam(self.ensemble.parameters(), lr=self.config.learning_rate, foreach=True)
+        self.experience = ExperienceSet(self.ensemble_config)
+        self.agent = EnsembleAgent(
+            self.ensemble, self.config.weights(self.config.schedule(0)), self.config.episodes_per_cycle,
+            robot_speed=self.env_config.robot_speed, dt=self.env_config.dt, generator=self.generator,
+        )  # fmt: skip
+        #: the cycle in progress (== num_cycles when the session is over) and its stages done
+        self.cycle = 0
+        self.done: list[str] = []
+        self.cycles: list[dict[str, float]] = []
+        self._batch: EpisodeBatch | None = None
+        self._boot: np.ndarray | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.cycle == self.config.num_cycles
+
+    @property
+    def next_stage(self) -> str | None:
+        """The stage to run next (None once every cycle is trained)."""
+        return None if self.finished else STAGES[len(self.done)]
+
+    def _begin(self, stage: str) -> None:
+        if self.next_stage != stage:
+            raise RuntimeError(f"cycle {self.cycle}: the next stage is {self.next_stage!r}, not {stage!r} "
+                               f"(stages run in the order {list(STAGES)})")  # fmt: skip
+
+    def collect(self) -> EpisodeBatch:
+        """Run the cycle's episodes and add them to the experience set."""
+        self._begin("collect")
+        config = self.config
+        self.agent.weights = config.weights(config.schedule(self.cycle))
+        batch = rollout(self.agent, self.env_config, config.episodes_per_cycle,
+                        seed=self.env_seed + self.cycle * config.episodes_per_cycle, options=self.episode_options)  # fmt: skip
+        self.experience.add(batch)
+        self._batch = batch
+        self.done.append("collect")
+        return batch
+
+    def resample(self) -> np.ndarray:
+        """Each member's bootstrap sample of the experience: ``(members, steps)`` indices."""
+        self._begin("resample")
+        self._boot = bootstrap_indices(len(self.experience), self.ensemble_config.num_members, self.rng)
+        self.done.append("resample")
+        return self._boot
+
+    def train(self) -> dict[str, float]:
+        """Retrain the members on their samples; the cycle's metrics (and the next cycle begins)."""
+        self._begin("train")
+        loss = train_members(self.ensemble, self.optimizer, self.experience, self.config, self.rng, self.generator,
+                             boot=self._boot)  # fmt: skip
+        _check_divergence(self.ensemble, loss, self.cycle, self.config)
+        metrics = {
+            **self._batch.metrics(),
+            "loss": loss,
+            "lambda_var": self.config.schedule(self.cycle),
+            "experience_steps": float(len(self.experience)),
+        }
+        self.cycles.append(metrics)
+        self.cycle += 1
+        self.done, self._batch, self._boot = [], None, None
+        return metrics
+
+    def run_cycle(self) -> dict[str, float]:
+        """The remaining stages of the cycle in progress; its metrics."""
+        if self.next_stage == "collect":
+            self.collect()
+        if self.next_stage == "resample":
+            self.resample()
+        return self.train()
+
+    def state(self) -> dict:
+        """Everything but the experience that the next stage needs, as plain tensors, arrays and numbers."""
+        return {
+            "cycle": self.cycle,
+            "done": list(self.done),
+            "cycles": [dict(c) for c in self.cycles],
+            "ensemble": {k: v.clone() for k, v in self.ensemble.state_dict().items()},
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "rng": self.rng.bit_generator.state,
+            "boot": self._boot,
+        }
+
+    def restore(self, state: dict, batches: list[EpisodeBatch]) -> None:
+        """Continue from ``state`` (of :meth:`state`), given the batches collected before it, in order.
+
+        The batches are those of cycles ``0 .. state["cycle"] - 1``, and the current cycle's
+        when its collect stage is done.
+        """
+        done = list(state["done"])
+        if done != list(STAGES[: len(done)]) or len(done) == len(STAGES):
+            raise ValueError(f"stages done must be a beginning of {list(STAGES[:-1])}, got {done}")
+        cycle = int(state["cycle"])
+        if not 0 <= cycle <= self.config.num_cycles or len(state["cycles"]) != cycle:
+            raise ValueError(f"cycle {cycle} with {len(state['cycles'])} cycles of metrics does not fit a session "
+                             f"of {self.config.num_cycles} cycles")  # fmt: skip
+        expected = cycle + (1 if done else 0)
+        if len(batches) != expected:
+            raise ValueError(f"cycle {cycle} (stages done: {done}) needs the {expected} batches collected so far, "
+                             f"got {len(batches)}")  # fmt: skip
+        if "resample" in done and state.get("boot") is None:
+            raise ValueError("a state after resample must hold its bootstrap indices (boot)")
+        self.ensemble.load_state_dict(state["ensemble"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.rng.bit_generator.state = state["rng"]
+        self.experience = ExperienceSet(self.ensemble_config)
+        for batch in batches:
+            self.experience.add(batch)
+        self.cycle, self.done, self.cycles = cycle, done, [dict(c) for c in state["cycles"]]
+        self._batch = batches[-1] if done else None
+        self._boot = state.get("boot") if "resample" in done else None
+
+    def result(self) -> SessionResult:
+        return SessionResult(self.ensemble, self.cycles)
+
+
 def train_session(
     seed: int,
     env_config: EnvConfig | None = None,
@@ -330,43 +503,15 @@ def train_session(
     on_cycle: Callable[[int, dict[str, float]], None] | None = None,
     episode_options: dict | None = None,
 ) -> SessionResult:
-    """One training session; the same seed gives the same weights on the same machine.
+    """One training session straight through (:class:`Session`); the same seed gives the same weights on the same
+    machine.
 
     ``episode_options`` (reset options of the vector env) fix parts of every
     training episode, e.g. the local-minima study's start, goal and static obstacle.
     """
-    env_config = env_config or EnvConfig()
-    ensemble_config = ensemble_config or EnsembleConfig()
-    config = config or TrainConfig()
-    seq = np.random.SeedSequence(seed)
-    init_seed, dropout_seed, data_seed, env_seed = (int(s.generate_state(1)[0]) for s in seq.spawn(4))
-    ensemble = LSTMEnsemble(ensemble_config, generator=torch.Generator().manual_seed(init_seed))
-    ensemble.eval()
-    generator = torch.Generator().manual_seed(dropout_seed)
-    rng = np.random.default_rng(data_seed)
-    # foreach: one update for all weight tensors, the same numbers as the per-tensor loop.
-    optimizer = torch.optim.Adam(ensemble.parameters(), lr=config.learning_rate, foreach=True)
-    experience = ExperienceSet(ensemble_config)
-    agent = EnsembleAgent(
-        ensemble, config.weights(config.schedule(0)), config.episodes_per_cycle,
-        robot_speed=env_config.robot_speed, dt=env_config.dt, generator=generator,
-    )  # fmt: skip
-    result = SessionResult(ensemble)
-    for cycle in range(config.num_cycles):
-        lambda_var = config.schedule(cycle)
-        agent.weights = config.weights(lambda_var)
-        batch = rollout(agent, env_config, config.episodes_per_cycle, seed=env_seed + cycle * config.episodes_per_cycle,
-                        options=episode_options)  # fmt: skip
-        experience.add(batch)
-        loss = train_members(ensemble, optimizer, experience, config, rng, generator)
-        _check_divergence(ensemble, loss, cycle, config)
-        metrics = {
-            **batch.metrics(),
-            "loss": loss,
-            "lambda_var": lambda_var,
-            "experience_steps": float(len(experience)),
-        }
-        result.cycles.append(metrics)
+    session = Session(seed, env_config, ensemble_config, config, episode_options)
+    while not session.finished:
+        metrics = session.run_cycle()
         if on_cycle is not None:
-            on_cycle(cycle, metrics)
-    return result
+            on_cycle(session.cycle - 1, metrics)
+    return session.result()
