@@ -22,4 +22,7 @@ oversubscribe: false  # true lets n_jobs exceed the core count (else it is cappe
 max_jobs: 2000     # the sweep refuses more combinations than this (checked before any is composed)
 progress: true     # progress bars (false for CI logs)
 detection: false   # also run fixed-state novelty detection (AUROC) once per training session
+learning: false    # also evaluate an untrained agent (and, with lambda_v, the trained one without it) on the
+                   # clean and noisy evaluations' episodes, for the paired comparison of pipelines.learning
+keep_cycles: false # keep a session's per-cycle stage outputs (its cycle store) once it is done
 cell: default      # name of the settings cell (conf/setting/*.yaml set it), a tag of every run

@@ -2,9 +2,10 @@
 
 A job's output lives under ``<cache>/<kind>/<key>/``, where ``key`` hashes the
 job's resolved configuration, the keys of the jobs it reads, and the code version
-of its kind (a hash of ``pipelines/runners.py`` and the library modules the kind runs,
-:data:`pipelines.runners.KIND_CODE`; editing the cache, a sweep driver, an aggregate or
-a figure leaves every key as it was). It is written into a
+of its kind (a hash of the kind's module in :mod:`pipelines.kinds`, the runner code
+the kinds share, and the library modules the kind runs, :func:`pipelines.kinds.code_files`;
+editing the cache, a sweep driver, an aggregate, a figure or another kind leaves the key
+as it was). It is written into a
 temporary folder and renamed into place when complete, so a folder that exists
 is a finished job: re-running finds it, a killed run leaves at most a temporary
 folder behind, and changing an evaluation parameter changes only evaluation keys.
@@ -42,27 +43,22 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from pipelines.config import ROOT, JobConfig, Novelty1DConfig
+from pipelines.config import ROOT, JobConfig
 
 
 @cache
 def code_version(kind: str = "train") -> str:
-    """Hash of the code that computes a job of ``kind``: ``pipelines/runners.py`` and its library modules.
+    """Hash of the code that computes a job of ``kind`` (:func:`pipelines.kinds.code_files`).
 
     The key hashes the job's configuration as library objects, so the code that builds
     them from a Hydra config (``pipelines.config``) is not part of it.
     """
-    from pipelines.runners import KIND_CODE
+    from pipelines.kinds import code_files
 
-    if kind not in KIND_CODE:
-        raise ValueError(f"unknown job kind {kind!r}; valid: {sorted(KIND_CODE)}")
     digest = hashlib.sha256()
-    paths = [ROOT / "pipelines" / "runners.py"] + [
-        ROOT / "safenav" / f"{name}.py" for name in sorted(set(KIND_CODE[kind]))
-    ]
-    for path in paths:
-        digest.update(str(path.relative_to(ROOT)).encode())
-        digest.update(path.read_bytes())
+    for name in code_files(kind):
+        digest.update(name.encode())
+        digest.update((ROOT / name).read_bytes())
     return digest.hexdigest()[:16]
 
 
@@ -111,70 +107,9 @@ class JobSpec:
 
     @property
     def label(self) -> str:
-        j = self.job
-        if self.kind == "novelty_1d":
-            return f"novelty_1d seed={j.seed}"
-        cell = self.resolved.get("cell", "default")
-        parts = [self.kind, j.model, f"seed={j.seed}"]
-        if j.layout != "random":
-            parts.append(f"layout={j.layout}")
-        if self.kind in ("train", "evaluate") and j.train.lambda_var_start != j.train.lambda_var_end:
-            parts.append(f"lambda_v={j.train.lambda_var_start:g}->{j.train.lambda_var_end:g}")
-        elif self.kind in ("train", "evaluate"):
-            parts.append(f"lambda_v={j.train.lambda_var_end:g}")
-        if self.kind == "evaluate":
-            parts.append(f"scenario={j.scenario}")
-        if cell != "default":
-            parts.append(f"cell={cell}")
-        return " ".join(parts)
+        from pipelines.kinds import label
 
-
-def train_spec(job: JobConfig, cache_dir: Path, progress: bool = False, resolved: dict | None = None) -> JobSpec:
-    # max_loss only decides whether a diverging session stops, never a finished session's numbers.
-    train = {k: v for k, v in asdict(job.train).items() if k != "max_loss"}
-    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": train,
-             "layout": job.episode_options}  # fmt: skip
-    return JobSpec("train", job, cache_dir, (), progress, keyed, _train_view(resolved))
-
-
-def evaluate_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
-    keyed = {"seed": job.seed, "env": job.evaluation_env, "scenario": job.scenario, "corruption": job.corruption,
-             "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes,
-             "layout": job.episode_options}  # fmt: skip
-    return JobSpec("evaluate", job, cache_dir, (train.key,), False, keyed, resolved or {})
-
-
-def detect_spec(job: JobConfig, cache_dir: Path, train: JobSpec, resolved: dict | None = None) -> JobSpec:
-    """Fixed-state novelty detection on the clean evaluation episodes of ``train``'s ensemble."""
-    from safenav.novelty import NOVEL_CONDITIONS
-
-    keyed = {"seed": job.seed, "env": job.env, "eval_lambda_var": job.eval_lambda_var,
-             "eval_episodes": job.eval_episodes, "layout": job.episode_options,
-             "corruptions": {k: v for k, v in NOVEL_CONDITIONS.items() if k != "train"}}  # fmt: skip
-    return JobSpec("detect", job, cache_dir, (train.key,), False, keyed, _train_view(resolved))
-
-
-def novelty_1d_spec(job: JobConfig, study: Novelty1DConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
-    """One session of the 1-D regional-novelty study; its key depends only on ``study``."""
-    keyed = asdict(study)
-    view = {k: v for k, v in (resolved or {}).items() if k in ("seed", "task", "novelty_1d", "study")}
-    return JobSpec("novelty_1d", job, cache_dir, (), False, keyed, view)
-
-
-def collect_spec(job: JobConfig, cache_dir: Path, resolved: dict | None = None) -> JobSpec:
-    keyed = {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "lambda_var": job.train.schedule(0),
-             "episodes": job.train.episodes_per_cycle}  # fmt: skip
-    return JobSpec("collect", job, cache_dir, (), False, keyed, _train_view(resolved))
-
-
-def resample_spec(job: JobConfig, cache_dir: Path, collect: JobSpec, resolved: dict | None = None) -> JobSpec:
-    keyed = {"seed": job.seed, "members": job.ensemble.num_members}
-    return JobSpec("resample", job, cache_dir, (collect.key,), False, keyed, _train_view(resolved))
-
-
-def _train_view(resolved: dict | None) -> dict:
-    # A training session is shared by every scenario: its logged config names none.
-    return {k: v for k, v in (resolved or {}).items() if k != "scenario"}
+        return label(self)
 
 
 class CorruptEntry(ValueError):
@@ -281,10 +216,10 @@ def execute(spec: JobSpec) -> dict[str, Any]:
             shutil.rmtree(stale, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{spec.key}-", dir=spec.path.parent))
         try:
-            from pipelines.runners import RUNNERS
+            from pipelines.kinds import get
 
             started = time.perf_counter()
-            result = RUNNERS[spec.kind](spec, tmp)
+            result = get(spec.kind).run(spec, tmp)
             result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
                       "config": _jsonable(spec.keyed), "resolved": _jsonable(spec.resolved),
                       "code_version": spec.code, "compute_s": time.perf_counter() - started, **result}  # fmt: skip

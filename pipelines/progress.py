@@ -76,8 +76,7 @@ def _duration(seconds: float) -> str:
 
 def estimate(plan) -> tuple[int, int, str]:
     """(jobs cached, jobs to compute, the estimate of the time to compute them as words)."""
-    groups = (plan.trains, plan.evaluations + plan.detections)  # trainings run before what reads them
-    todo = [[spec for spec in group if not is_cached(spec)] for group in groups]
+    todo = [[spec for spec in group if not is_cached(spec)] for group in plan.groups]
     count = sum(len(t) for t in todo)
     cached = len(plan.jobs) - count
     if count == 0:
@@ -130,11 +129,7 @@ def _ranges(values: list[int]) -> str:
 def plan_lines(name: str, plan) -> list[str]:
     """The plan of one study: what it runs, jobs planned, cached and to compute, and the time estimate."""
     cached, todo, text = estimate(plan)
-    kinds = f"{len(plan.trains)} training(s), {len(plan.evaluations)} evaluation(s)"
-    if plan.detections:
-        kinds += f", {len(plan.detections)} detection(s)"
-    if plan.trains and plan.trains[0].kind == "novelty_1d":
-        kinds = f"{len(plan.trains)} 1-D session(s)"
+    kinds = ", ".join(f"{len(specs)} {name}" for name, specs in plan.by_kind.items())
     return [f"plan {name}: {describe(plan)}",
             f"plan {name}: {len(plan.jobs)} jobs ({kinds}): {cached} cached, {todo} to compute; {text}"]  # fmt: skip
 

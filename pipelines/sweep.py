@@ -41,7 +41,6 @@ from pipelines.config import (
     SCENARIOS,
     ConfigError,
     build_job,
-    build_novelty_1d,
     check_writable,
     compose_config,
     group_options,
@@ -49,7 +48,8 @@ from pipelines.config import (
     task_of,
     tracking_dir,
 )
-from pipelines.jobs import JobSpec, detect_spec, evaluate_spec, execute_reporting, novelty_1d_spec, train_spec
+from pipelines.jobs import JobSpec, execute_reporting
+from pipelines.kinds import tags as kind_tags
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -72,17 +72,43 @@ class SweepFailed(RuntimeError):
 
 @dataclass
 class Plan:
-    trains: list[JobSpec]
-    evaluations: list[JobSpec]
+    """Every job of a sweep, checked, by kind (:mod:`pipelines.kinds`), and the sweep's settings."""
+
+    #: the jobs of each kind, in the order the registry runs the kinds
+    by_kind: dict[str, list[JobSpec]]
     settings: dict[str, Any]  # study, n_jobs, progress, tracking, cache
-    #: fixed-state novelty detections (``detection=true``), one per training, run beside the evaluations
-    detections: list[JobSpec] = field(default_factory=list)
-    #: one row per combination of the sweep: its cell, model, seed, scenario and the keys of its jobs
+    #: one row per combination of the sweep: its cell, budget, model, seed, scenario and the key of each kind's job
     rows: list[dict[str, Any]] = field(default_factory=list)
+
+    def of(self, kind: str) -> list[JobSpec]:
+        return self.by_kind.get(kind, [])
+
+    @property
+    def trains(self) -> list[JobSpec]:
+        """The sessions: trainings, or the 1-D study's sessions."""
+        return self.of("train") + self.of("novelty_1d")
+
+    @property
+    def evaluations(self) -> list[JobSpec]:
+        return self.of("evaluate")
+
+    @property
+    def detections(self) -> list[JobSpec]:
+        return self.of("detect")
 
     @property
     def jobs(self) -> list[JobSpec]:
-        return self.trains + self.evaluations + self.detections
+        return [spec for specs in self.by_kind.values() for spec in specs]
+
+    @property
+    def groups(self) -> list[list[JobSpec]]:
+        """The jobs in the order they can run: each group reads only jobs of the groups before it."""
+        from pipelines.kinds import depth
+
+        levels: dict[int, list[JobSpec]] = {}
+        for kind, specs in self.by_kind.items():
+            levels.setdefault(depth(kind), []).extend(specs)
+        return [levels[d] for d in sorted(levels)]
 
     @property
     def sweep_hash(self) -> str:
@@ -127,9 +153,10 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     # same paths (checked below), so the first one's are all of them.
     check_sweep(overrides)
     combos = expand_overrides(overrides)
-    trains: dict[str, JobSpec] = {}
-    evaluations: dict[str, JobSpec] = {}
-    detections: dict[str, JobSpec] = {}
+    from pipelines.kinds import registry
+    from pipelines.kinds import spec as kind_spec
+
+    by_kind: dict[str, dict[str, JobSpec]] = {name: {} for name in registry()}
     rows: list[dict[str, Any]] = []
     settings: dict[str, Any] = {}
     budgets: set[str] = set()
@@ -161,24 +188,17 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
         if not isinstance(settings["progress"], bool):
             raise ConfigError(f"progress must be true or false, got {settings['progress']!r}")
         resolved = OmegaConf.to_container(cfg)
-        if task == "novelty_1d":  # one job per seed, no evaluation stage
-            spec = novelty_1d_spec(job, build_novelty_1d(cfg), settings["cache"], resolved=resolved)
-            trains.setdefault(spec.key, spec)
-            continue
-        train = train_spec(job, settings["cache"], progress=settings["progress"], resolved=resolved)
-        trains.setdefault(train.key, train)
-        evaluation = evaluate_spec(job, settings["cache"], train, resolved=resolved)
-        evaluations.setdefault(evaluation.key, evaluation)
         size = f"{job.train.num_cycles}x{job.train.episodes_per_cycle}x{job.train.train_steps_per_cycle}"
         row = {"cell": str(cfg.get("cell", "default")), "budget": size, "model": job.model, "seed": job.seed,
-               "scenario": job.scenario, "train": train.key, "evaluate": evaluation.key, "detect": None}  # fmt: skip
-        detection = cfg.get("detection", False)
-        if not isinstance(detection, bool):
-            raise ConfigError(f"detection must be true or false, got {detection!r}")
-        if detection:
-            detect = detect_spec(job, settings["cache"], train, resolved=resolved)
-            detections.setdefault(detect.key, detect)
-            row["detect"] = detect.key
+               "scenario": job.scenario if task == "navigation" else None}  # fmt: skip
+        specs: dict[str, JobSpec] = {}
+        for name, kind in registry().items():  # upstream kinds first
+            row[name] = None
+            if kind.task != task or not kind.wanted(cfg, job) or not set(kind.upstream) <= set(specs):
+                continue
+            spec = kind_spec(name, job, settings["cache"], cfg, specs, resolved, progress=settings["progress"])
+            specs[name] = by_kind[name].setdefault(spec.key, spec)
+            row[name] = spec.key
         rows.append(row)
     wait = settings["lock_timeout_s"]
     if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
@@ -187,7 +207,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     if settings["launcher"]["name"] == "local":  # a Dask cluster runs one job per worker thread
         settings["n_jobs"] = effective_n_jobs(settings["n_jobs"], settings["oversubscribe"])
     settings["budgets"] = sorted(budgets)  # the budget options of the sweep's jobs (tagged on its runs)
-    checked = Plan(list(trains.values()), list(evaluations.values()), settings, list(detections.values()), rows)
+    checked = Plan({name: list(specs.values()) for name, specs in by_kind.items() if specs}, settings, rows)
     if prepare:
         prepare_outputs(checked)
     return checked
@@ -263,21 +283,6 @@ def _backend(launcher: dict[str, Any], n_jobs: int):
 
 class LauncherError(RuntimeError):
     """The launcher cannot run jobs (e.g. the Dask scheduler does not answer)."""
-
-
-def _tags(spec: JobSpec, budget: str = "unknown") -> dict[str, str]:
-    """A child run's tags; ``budget`` (the sweep's) where the job's own config does not name one."""
-    budget = str((spec.resolved.get("budget") or {}).get("name", budget))
-    if spec.kind == "novelty_1d":
-        return {"task": "novelty_1d", "seed": str(spec.job.seed), "budget": budget}
-    train = spec.job.train
-    tags = {"model": spec.job.model, "seed": str(spec.job.seed), "layout": spec.job.layout,
-            "pedestrian": spec.job.env.pedestrian, "lambda_var_start": f"{train.lambda_var_start:g}",
-            "lambda_var_end": f"{train.lambda_var_end:g}", "budget": budget}  # fmt: skip
-    if spec.kind == "evaluate":
-        tags["scenario"] = str(spec.job.scenario)
-    tags["cell"] = str(spec.resolved.get("cell", "default"))
-    return tags
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -366,8 +371,7 @@ def _run(plan_: Plan, command: str, label: str | None, tracker, parent: str, bud
     status = "FAILED"
     try:
         with _backend(s["launcher"], s["n_jobs"]) as n_jobs:
-            # Trainings before the evaluations and detections that read them.
-            for group in (plan_.trains, plan_.evaluations + plan_.detections):
+            for group in plan_.groups:  # trainings before the jobs that read them
                 _run_group(group, n_jobs, (tracker, interrupts), parent, results, failures, failed_keys, skipped,
                            (bar, todo), budgets)  # fmt: skip
         status = "FAILED" if failures else "FINISHED"
@@ -421,7 +425,7 @@ def _run_group(group, n_jobs, logging, parent, results, failures, failed_keys, s
         warnings.filterwarnings("ignore", message=r".*tasks which were still being processed", category=UserWarning)
         for result in parallel(delayed(_execute_in_worker)(spec) for spec in runnable):
             spec = by_key[result["key"]]
-            result["tags"] = _tags(spec, budget)
+            result["tags"] = kind_tags(spec, budget)
             with interrupts.section():
                 if result.get("failed"):
                     result["run_id"] = tracker.log_failure(result, parent, result["tags"])

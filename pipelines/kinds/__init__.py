@@ -1,0 +1,175 @@
+"""The job kinds: one module of this package per kind, each defining ``KIND``, a :class:`Kind`.
+
+A kind is everything the sweep needs to plan, cache, run and log one sort of job:
+which task's combinations it belongs to and when a combination wants it
+(:attr:`Kind.wanted`), what its cache key hashes (:attr:`Kind.keyed`, plus the keys of
+its :attr:`Kind.upstream` jobs and its code), its runner, the library modules the
+runner's output depends on (:attr:`Kind.library`, hashed into the key) and its MLflow
+tags. Adding a kind is adding a module here; the registry finds it by its ``KIND``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+#: The library modules every kind runs (its configuration, environment, agent and training loop).
+LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "ga3c", "mpc",
+           "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
+#: The module of this package that holds the code several kinds' runners share (hashed into each key).
+COMMON = "common"
+
+
+def _always(cfg, job) -> bool:
+    return True
+
+
+def _no_tags(spec) -> dict[str, str]:
+    return {}
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One kind of job (see the module docstring)."""
+
+    name: str
+    #: the task of the sweep combinations it belongs to (``navigation`` or ``novelty_1d``)
+    task: str
+    #: ``(spec, output folder) -> {"metrics": ..., "series": ...}``, writing its files into the folder
+    run: Callable[[Any, Path], dict[str, Any]]
+    #: ``(composed config, JobConfig) -> the configuration the key hashes`` (only what the output depends on)
+    keyed: Callable[[Any, Any], dict[str, Any]]
+    #: library modules (under safenav/) whose code decides the output
+    library: tuple[str, ...] = LIBRARY
+    #: kinds whose output it reads, planned for the same combination
+    upstream: tuple[str, ...] = ()
+    #: ``(composed config, JobConfig) -> bool``: whether a combination of its task plans it
+    wanted: Callable[[Any, Any], bool] = _always
+    #: one job per training session (its logged config names no scenario), not one per scenario
+    per_session: bool = False
+    #: MLflow tags of its runs beyond the session's (model, seed, ...)
+    tags: Callable[[Any], dict[str, str]] = _no_tags
+    #: whether the job draws a progress bar of its own (the sweep's ``progress`` setting)
+    progress: bool = False
+    #: the keys of the composed config logged with its runs (None: all)
+    logged: tuple[str, ...] | None = None
+    module: str = field(default="", compare=False)
+
+
+@cache
+def registry() -> dict[str, Kind]:
+    """Every kind of this package, by name, in the order they run (upstream kinds first)."""
+    found: dict[str, Kind] = {}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name == COMMON:
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        kind = getattr(module, "KIND", None)
+        if not isinstance(kind, Kind):
+            raise TypeError(f"{module.__name__} defines no KIND (a pipelines.kinds.Kind)")
+        if kind.name in found:
+            raise ValueError(f"two modules define the job kind {kind.name!r}")
+        object.__setattr__(kind, "module", info.name)
+        found[kind.name] = kind
+    for kind in found.values():
+        unknown = [u for u in kind.upstream if u not in found]
+        if unknown:
+            raise ValueError(f"kind {kind.name!r} reads unknown kind(s) {unknown}; valid: {sorted(found)}")
+    ordered: dict[str, Kind] = {}
+    while len(ordered) < len(found):  # upstream kinds first; among those ready, the ones every sweep plans
+        ready = sorted((k for k in found.values() if k.name not in ordered and set(k.upstream) <= set(ordered)),
+                       key=lambda k: (k.wanted is not _always and k.name != "train", k.name))  # fmt: skip
+        if not ready:
+            raise ValueError(f"the kinds {sorted(set(found) - set(ordered))} read each other in a circle")
+        ordered.update((k.name, k) for k in ready)
+    return ordered
+
+
+def get(name: str) -> Kind:
+    kinds = registry()
+    if name not in kinds:
+        raise ValueError(f"unknown job kind {name!r}; valid: {sorted(kinds)}")
+    return kinds[name]
+
+
+def code_files(name: str) -> list[str]:
+    """The files (relative to the checkout) whose code decides the output of a job of kind ``name``."""
+    kind = get(name)
+    return [f"pipelines/kinds/{kind.module}.py", f"pipelines/kinds/{COMMON}.py",
+            *(f"safenav/{m}.py" for m in sorted(set(kind.library)))]  # fmt: skip
+
+
+def depth(name: str) -> int:
+    """0 for a kind that reads no other job, else one more than the deepest kind it reads."""
+    kind = get(name)
+    return 0 if not kind.upstream else 1 + max(depth(u) for u in kind.upstream)
+
+
+def session_tags(spec) -> dict[str, str]:
+    """The tags every navigation job of a training session has (model, seed, layout, pedestrian, lambda_v, cell)."""
+    train = spec.job.train
+    return {"model": spec.job.model, "seed": str(spec.job.seed), "layout": spec.job.layout,
+            "pedestrian": spec.job.env.pedestrian, "lambda_var_start": f"{train.lambda_var_start:g}",
+            "lambda_var_end": f"{train.lambda_var_end:g}", "cell": str(spec.resolved.get("cell", "default"))}  # fmt: skip
+
+
+def tags(spec, budget: str = "unknown") -> dict[str, str]:
+    """A job's MLflow tags: its session's (navigation), its kind's own, and the budget it ran at."""
+    budget = str((spec.resolved.get("budget") or {}).get("name", budget))
+    kind = get(spec.kind)
+    base = session_tags(spec) if kind.task == "navigation" else {"task": kind.task, "seed": str(spec.job.seed)}
+    return {**base, **kind.tags(spec), "budget": budget}
+
+
+def label(spec) -> str:
+    """A job's one-line name: its kind, model, seed and what sets it apart."""
+    j = spec.job
+    kind = get(spec.kind)
+    if kind.task != "navigation":
+        return f"{spec.kind} seed={j.seed}"
+    parts = [spec.kind, j.model, f"seed={j.seed}"]
+    if j.layout != "random":
+        parts.append(f"layout={j.layout}")
+    start, end = j.train.lambda_var_start, j.train.lambda_var_end
+    parts.append(f"lambda_v={start:g}->{end:g}" if start != end else f"lambda_v={end:g}")
+    if not kind.per_session:
+        parts.append(f"scenario={j.scenario}")
+    cell = spec.resolved.get("cell", "default")
+    if cell != "default":
+        parts.append(f"cell={cell}")
+    return " ".join(parts)
+
+
+def flag(cfg, key: str) -> bool:
+    """The boolean config key ``key`` (False when absent); ConfigError unless true or false."""
+    from pipelines.config import ConfigError
+
+    value = cfg.get(key, False)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key} must be true or false, got {value!r}")
+    return value
+
+
+def spec(name: str, job, cache_dir: Path, cfg=None, upstream: dict[str, Any] | None = None,
+         resolved: dict | None = None, progress: bool = False):  # fmt: skip
+    """The :class:`pipelines.jobs.JobSpec` of a job of kind ``name`` for ``job``; ``upstream`` maps each kind it
+    reads to that job's spec (for the same combination)."""
+    from pipelines.jobs import JobSpec
+
+    kind = get(name)
+    upstream = upstream or {}
+    missing = [u for u in kind.upstream if u not in upstream]
+    if missing:
+        raise ValueError(f"a {name} job reads {list(kind.upstream)}: give the spec of {missing}")
+    view = dict(resolved or {})
+    if kind.logged is not None:
+        view = {k: v for k, v in view.items() if k in kind.logged}
+    if kind.per_session:  # shared by every scenario of the session: its logged config names none
+        view.pop("scenario", None)
+    return JobSpec(name, job, Path(cache_dir), tuple(upstream[u].key for u in kind.upstream),
+                   progress and kind.progress, kind.keyed(cfg, job), view)  # fmt: skip

@@ -1,0 +1,65 @@
+"""What several kinds' runners share: the evaluation episodes' seed, the trained ensemble, an evaluation rollout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipelines.jobs import JobSpec, verified_bytes
+
+
+def eval_seed(job) -> int:
+    """The evaluation episodes' (and dropout masks') seed of a session: the same for every scenario, so that
+    scenarios, and agents, are compared on paired episodes."""
+    return 1_000_000 + job.seed
+
+
+def trained_ensemble(spec: JobSpec):
+    """The ensemble of the training job ``spec`` reads (its first upstream job), checked against its entry."""
+    from safenav.ensemble import load_ensemble
+
+    return load_ensemble(verified_bytes(spec.cache_dir, "train", spec.upstream[0], "ensemble.pt"))
+
+
+def agent(ensemble, job, lambda_var: float, num_envs: int):
+    """The MPC agent of ``job`` over ``ensemble`` with ``lambda_var``, its dropout masks seeded by :func:`eval_seed`."""
+    import torch
+
+    from safenav.agent import EnsembleAgent
+
+    return EnsembleAgent(ensemble, job.train.weights(lambda_var), num_envs, robot_speed=job.env.robot_speed,
+                         dt=job.env.dt, generator=torch.Generator().manual_seed(eval_seed(job)))  # fmt: skip
+
+
+def evaluate(ensemble, job, lambda_var: float, out: Path) -> dict[str, Any]:
+    """Evaluate ``ensemble`` on the job's evaluation episodes (its scenario); ``episodes.csv`` in ``out``, metrics."""
+    import pandas as pd
+
+    from safenav.training import rollout
+
+    batch = rollout(agent(ensemble, job, lambda_var, job.eval_episodes), job.evaluation_env, job.eval_episodes,
+                    seed=eval_seed(job), corruption=job.corruption, options=job.reset_options())  # fmt: skip
+    pd.DataFrame(batch.episode_table()).to_csv(out / "episodes.csv", index=False)
+    return {"metrics": {f"eval/{k}": v for k, v in batch.metrics().items()}}
+
+
+def evaluation_keyed(cfg, job) -> dict[str, Any]:
+    """What an evaluation's output depends on beyond the ensemble it evaluates."""
+    return {"seed": job.seed, "env": job.evaluation_env, "scenario": job.scenario, "corruption": job.corruption,
+            "eval_lambda_var": job.eval_lambda_var, "eval_episodes": job.eval_episodes,
+            "layout": job.episode_options}  # fmt: skip
+
+
+#: The scenarios whose evaluations get learning counterparts (``learning=true``): clean and noisy observations.
+LEARNING_SCENARIOS = ("train", "noise")
+
+
+def wants_learning(cfg, job) -> bool:
+    """Whether a combination plans the learning counterparts of its evaluation."""
+    from pipelines.kinds import flag
+
+    return flag(cfg, "learning") and job.scenario in LEARNING_SCENARIOS
+
+
+def scenario_tags(spec: JobSpec) -> dict[str, str]:
+    return {"scenario": str(spec.job.scenario)}

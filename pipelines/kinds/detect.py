@@ -1,0 +1,52 @@
+"""``detect`` (``detection=true``): fixed-state novelty detection on a session's clean evaluation episodes.
+
+The clean episodes (those of the ``train`` scenario) are observed again through each
+corruption of :data:`safenav.novelty.NOVEL_CONDITIONS`, with the same dropout masks for
+both passes; the per-step AUROC of the summed variance tells clean from corrupted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipelines.kinds import LIBRARY, Kind, flag
+from pipelines.kinds.common import agent, eval_seed, trained_ensemble
+
+
+def keyed(cfg, job) -> dict[str, Any]:
+    from safenav.novelty import NOVEL_CONDITIONS
+
+    return {"seed": job.seed, "env": job.env, "eval_lambda_var": job.eval_lambda_var,
+            "eval_episodes": job.eval_episodes, "layout": job.episode_options,
+            "corruptions": {k: v for k, v in NOVEL_CONDITIONS.items() if k != "train"}}  # fmt: skip
+
+
+def run(spec, out: Path) -> dict[str, Any]:
+    import pandas as pd
+
+    from safenav.detection import fixed_state_detection
+    from safenav.novelty import ObservationCorruption
+    from safenav.training import rollout
+
+    job = spec.job
+    ensemble = trained_ensemble(spec)
+    seed = eval_seed(job)
+    batch = rollout(agent(ensemble, job, job.eval_lambda_var, job.eval_episodes), job.env, job.eval_episodes,
+                    seed=seed, options=job.reset_options())  # fmt: skip
+    corruptions = {k: v if isinstance(v, ObservationCorruption) else ObservationCorruption.from_dict(v)
+                   for k, v in spec.keyed["corruptions"].items()}  # fmt: skip
+    results = fixed_state_detection(ensemble, batch.obs, batch.actions, batch.episode, corruptions, seed)
+    steps = {"episode": batch.episode, "train": next(iter(results.values())).clean}
+    metrics = {"detect/var_train": float(steps["train"].mean()), "detect/steps": float(len(batch.episode))}
+    for name, result in results.items():
+        steps[name] = result.novel
+        metrics[f"detect/auroc_{name}"] = result.auroc
+        metrics[f"detect/ratio_{name}"] = result.ratio
+        metrics[f"detect/var_{name}"] = float(result.novel.mean())
+    pd.DataFrame(steps).to_csv(out / "step_variances.csv", index=False)
+    return {"metrics": metrics}
+
+
+KIND = Kind("detect", "navigation", run, keyed, library=(*LIBRARY, "detection"), upstream=("train",),
+            wanted=lambda cfg, job: flag(cfg, "detection"), per_session=True)  # fmt: skip

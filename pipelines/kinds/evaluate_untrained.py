@@ -1,0 +1,31 @@
+"""``evaluate_untrained`` (``learning=true``): an untrained ensemble on a trained evaluation's episodes.
+
+The ensemble is ``nn.LSTM``'s initialisation seeded from the session seed, evaluated
+exactly as ``evaluate`` evaluates the trained one (the same cost weights, dropout seed
+and episodes), so :mod:`pipelines.learning` can compare the two episode by episode.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipelines.kinds import Kind
+from pipelines.kinds.common import evaluate, evaluation_keyed, scenario_tags, wants_learning
+
+
+def keyed(cfg, job) -> dict[str, Any]:
+    return {**evaluation_keyed(cfg, job), "ensemble": job.ensemble}
+
+
+def run(spec, out: Path) -> dict[str, Any]:
+    import torch
+
+    from safenav.ensemble import LSTMEnsemble
+
+    ensemble = LSTMEnsemble(spec.job.ensemble, generator=torch.Generator().manual_seed(spec.job.seed))
+    return evaluate(ensemble, spec.job, spec.job.eval_lambda_var, out)
+
+
+KIND = Kind("evaluate_untrained", "navigation", run, keyed, wanted=wants_learning,
+            tags=lambda spec: {**scenario_tags(spec), "agent": "untrained"})  # fmt: skip

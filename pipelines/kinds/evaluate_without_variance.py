@@ -1,0 +1,22 @@
+"""``evaluate_without_variance`` (``learning=true``): the trained ensemble with lambda_v = 0 on the same episodes.
+
+Only for models with a variance penalty at evaluation: it separates what the collision
+model has learnt from what the variance term makes of it (:mod:`pipelines.learning`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipelines.kinds import Kind
+from pipelines.kinds.common import evaluate, evaluation_keyed, scenario_tags, trained_ensemble, wants_learning
+
+
+def run(spec, out: Path) -> dict[str, Any]:
+    return evaluate(trained_ensemble(spec), spec.job, 0.0, out)
+
+
+KIND = Kind("evaluate_without_variance", "navigation", run, evaluation_keyed, upstream=("train",),
+            wanted=lambda cfg, job: wants_learning(cfg, job) and job.eval_lambda_var != 0,
+            tags=lambda spec: {**scenario_tags(spec), "agent": "without_variance"})  # fmt: skip

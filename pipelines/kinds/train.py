@@ -1,0 +1,183 @@
+"""``train``: one training session (one model and seed, shared by every scenario), checkpointed per cycle.
+
+A session runs as cycles of the stages collect -> resample -> train
+(:class:`safenav.training.Session`). Each stage's output is written to the session's
+cycle store, ``<cache>/train/.<key>.cycles/<cycle>/<stage>/``, as it finishes:
+
+- ``collect/``: ``batch.npz`` (the cycle's episodes) and ``state.pt`` (the session's state after it);
+- ``resample/``: ``boot.npy`` (each member's bootstrap indices into the experience) and ``state.pt``;
+- ``train/``: ``state.pt`` (the weights, the optimiser and both random streams) and ``metrics.json``.
+
+A session killed mid-way resumes from its last finished stage, with the same numbers
+as one run straight through, and the stage commands (``python -m pipelines.collect
+cycle=K ...``, :mod:`pipelines.stage`) run one stage of one cycle from the previous
+stage's output. When the session is done its weights and per-cycle metrics go into
+the cache entry, and the store is removed unless ``keep_cycles=true``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipelines.kinds import Kind, flag
+
+STATE, BATCH, BOOT, METRICS = "state.pt", "batch.npz", "boot.npy", "metrics.json"
+
+
+def keyed(cfg, job) -> dict[str, Any]:
+    # max_loss only decides whether a diverging session stops, never a finished session's numbers.
+    train = {k: v for k, v in asdict(job.train).items() if k != "max_loss"}
+    return {"seed": job.seed, "env": job.env, "ensemble": job.ensemble, "train": train,
+            "layout": job.episode_options}  # fmt: skip
+
+
+class CycleStore:
+    """The stage outputs of one session's cycles (see the module docstring); each folder appears complete or not."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+
+    @classmethod
+    def of(cls, spec) -> CycleStore:
+        return cls(spec.path.parent / f".{spec.key}.cycles")
+
+    def stage_dir(self, cycle: int, stage: str) -> Path:
+        return self.folder / f"{cycle:04d}" / stage
+
+    def has(self, cycle: int, stage: str) -> bool:
+        return self.stage_dir(cycle, stage).is_dir()
+
+    def write(self, session, stage: str, output) -> Path:
+        """Write the stage just run by ``session`` (its ``output``: the batch, the indices or the metrics)."""
+        import torch
+
+        cycle = session.cycle - 1 if stage == "train" else session.cycle
+        target = self.stage_dir(cycle, stage)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{stage}-", dir=target.parent))
+        try:
+            state = session.state()
+            state.pop("boot")  # its own file: the only large part of the state
+            torch.save(state, tmp / STATE)
+            if stage == "collect":
+                np.savez(tmp / BATCH, dt=output.dt, **{f.name: getattr(output, f.name) for f in fields(output)
+                                                       if f.name != "dt"})  # fmt: skip
+            elif stage == "resample":
+                small = output.max(initial=0) < np.iinfo(np.int32).max
+                np.save(tmp / BOOT, output.astype(np.int32) if small else output)
+            else:
+                (tmp / METRICS).write_text(json.dumps(output, indent=1))
+            os.rename(tmp, target)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return target
+
+    def batch(self, cycle: int):
+        from safenav.training import EpisodeBatch
+
+        with np.load(self.stage_dir(cycle, "collect") / BATCH) as data:
+            values = {k: data[k] for k in data.files}
+        return EpisodeBatch(**{k: v for k, v in values.items() if k != "dt"}, dt=float(values["dt"]))
+
+    def last(self) -> tuple[int, str] | None:
+        """The last finished stage ``(cycle, stage)`` of the store, or None when it holds none."""
+        from safenav.training import STAGES
+
+        if not self.folder.is_dir():
+            return None
+        cycles = sorted(int(p.name) for p in self.folder.iterdir() if p.is_dir() and p.name.isdigit())
+        for cycle in reversed(cycles):
+            for stage in reversed(STAGES):
+                if self.has(cycle, stage):
+                    return cycle, stage
+        return None
+
+    def restore(self, session, until: tuple[int, str] | None = None) -> tuple[int, str] | None:
+        """Bring a fresh ``session`` to the store's last finished stage (or ``until``); that stage, or None."""
+        import torch
+
+        last = until or self.last()
+        if last is None:
+            return None
+        cycle, stage = last
+        state = torch.load(self.stage_dir(cycle, stage) / STATE, weights_only=True)
+        if stage == "resample":
+            state["boot"] = np.load(self.stage_dir(cycle, stage) / BOOT).astype(np.int64)
+        session.restore(state, [self.batch(c) for c in range(cycle + 1)])  # every batch up to this cycle's
+        return last
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def new_session(job):
+    from safenav.training import Session
+
+    return Session(job.seed, job.env, job.ensemble, job.train, episode_options=job.reset_options())
+
+
+def resume(spec):
+    """The session of ``spec``, brought to the last stage its store holds (from the start if it holds none)."""
+    store = CycleStore.of(spec)
+    session = new_session(spec.job)
+    try:
+        store.restore(session)
+    except Exception as err:  # noqa: BLE001 - a damaged store costs a recomputation, never a wrong number
+        warnings.warn(f"{store.folder}: cannot resume from it ({type(err).__name__}: {err}); starting the session "
+                      "again", stacklevel=2)  # fmt: skip
+        store.remove()
+        session = new_session(spec.job)
+    return store, session
+
+
+def run(spec, out: Path) -> dict[str, Any]:
+    import pandas as pd
+
+    from safenav.ensemble import save_ensemble
+
+    job = spec.job
+    store, session = resume(spec)
+    bar = None
+    if spec.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=job.train.num_cycles, initial=session.cycle, desc=spec.label, unit="cycle", leave=False)
+    while not session.finished:
+        stage = session.next_stage
+        output = getattr(session, stage)()
+        store.write(session, stage, output)
+        if bar is not None and stage == "train":
+            bar.update(1)
+            bar.set_postfix(collisions=f"{output['collision_rate']:.2f}", goals=f"{output['goal_rate']:.2f}")
+    if bar is not None:
+        bar.close()
+    save_ensemble(session.ensemble, out / "ensemble.pt")
+    cycles = pd.DataFrame(session.cycles)
+    cycles.index.name = "cycle"
+    cycles.to_csv(out / "cycles.csv")
+    series = {f"train/{name}": cycles[name].tolist() for name in
+              ("loss", "collision_rate", "goal_rate", "timeout_rate", "uncertainty_sum_var", "lambda_var")}  # fmt: skip
+    last = session.cycles[-1]
+    metrics = {"train/final_collision_rate": last["collision_rate"], "train/final_goal_rate": last["goal_rate"],
+               "train/experience_steps": last["experience_steps"]}  # fmt: skip
+    if not spec.resolved.get("keep_cycles", False):
+        store.remove()
+    return {"metrics": metrics, "series": series}
+
+
+def wanted(cfg, job) -> bool:
+    flag(cfg, "keep_cycles")  # checked with the plan: a session keeps its store only when asked
+    return True
+
+
+KIND = Kind("train", "navigation", run, keyed, wanted=wanted, per_session=True, progress=True)
