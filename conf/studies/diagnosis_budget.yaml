@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: ["budget=diag_10k,diagnosis,diag_160k,diag_640k"]
+folder: diagnosis
+outputs: [diagnosis]

@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: [budget=chosen]
+folder: diagnosis
+outputs: [diagnosis]

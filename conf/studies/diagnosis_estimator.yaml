@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke, "+setting=base,sites_all"]
   quick: [budget=quick, "+setting=base,sites_all"]
   paper: [budget=diagnosis, "+setting=base,sites_recurrent_output,sites_all,ensemble_only,dropout_only"]
+folder: diagnosis
+outputs: [diagnosis]

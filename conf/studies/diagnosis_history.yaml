@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke, "+setting=base"]
   quick: [budget=quick, "+setting=base"]
   paper: [budget=diagnosis, "+setting=base,history_1,history_8"]
+folder: diagnosis
+outputs: [diagnosis]

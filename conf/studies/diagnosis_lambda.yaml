@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke, "+setting=base"]
   quick: [budget=quick, "+setting=base"]
   paper: [budget=diagnosis, "+setting=base,lambda_500,lambda_half,lambda_end20"]
+folder: diagnosis
+outputs: [diagnosis]

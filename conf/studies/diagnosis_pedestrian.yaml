@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke, "+setting=base"]
   quick: [budget=quick, "+setting=base"]
   paper: [budget=diagnosis, "+setting=base,ped_labrvo_dt01,ped_rvo_dt02,ped_rvo_dt01,ped_noncooperative,ped_share025"]
+folder: diagnosis
+outputs: [diagnosis]

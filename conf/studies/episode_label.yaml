@@ -6,9 +6,10 @@
 # (episode_label/learning.md). 4 seeds, to fit a two-core machine (two rounds).
 experiment: paper_episode_label
 role: investigation
-sweep: [model=unaware, train.label=episode, "+scenario=train,noise"]
+sweep: [model=unaware, train.label=episode, "+scenario=train,noise", learning=true]
 seeds: {smoke: 2, quick: 2, paper: 4}
 budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: [budget=paper]
+outputs: [runs, learning]   # one model, two scenarios: no Table 1

@@ -7,9 +7,10 @@
 # are those of `table1`.
 experiment: paper_gentle
 role: investigation
-sweep: ["model=aware,unaware", mpc=gentle, "+scenario=all"]
+sweep: ["model=aware,unaware", mpc=gentle, "+scenario=all", learning=true]
 seeds: {smoke: 2, quick: 2, paper: 8}
 budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: [budget=paper]
+outputs: [runs, table1, learning]

@@ -11,3 +11,5 @@ budget:
   smoke: [budget=smoke, budget.num_cycles=2, budget.episodes_per_cycle=4, budget.train_steps_per_cycle=3, budget.eval_episodes=4]
   quick: [budget=quick, budget.num_cycles=6, budget.episodes_per_cycle=16, budget.train_steps_per_cycle=50, budget.eval_episodes=20]
   paper: [budget=paper, budget.num_cycles=12, budget.episodes_per_cycle=32, budget.train_steps_per_cycle=100, budget.eval_episodes=50]
+folder: .
+provides: [local_minima]   # written with table1's claims (claims_with)

@@ -6,9 +6,10 @@
 # in the agent issue) and 2 seeds only, to fit a two-core machine.
 experiment: paper_noncooperative
 role: investigation
-sweep: ["model=aware,unaware", pedestrian=noncooperative, "+scenario=all"]
+sweep: ["model=aware,unaware", pedestrian=noncooperative, "+scenario=all", learning=true]
 seeds: {smoke: 2, quick: 2, paper: 2}
 budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: [budget=paper, budget.num_cycles=12, budget.episodes_per_cycle=128]
+outputs: [runs, table1, learning]

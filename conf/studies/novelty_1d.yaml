@@ -9,3 +9,5 @@ budget:
   smoke: [budget=smoke, novelty_1d.steps=100]
   quick: [budget=quick, novelty_1d.steps=800]
   paper: [budget=paper]
+folder: .
+provides: [novelty_1d]   # written with table1's claims (claims_with)

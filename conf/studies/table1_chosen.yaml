@@ -5,9 +5,12 @@
 # Written to results/chosen/; claims_stated_vs_chosen.md sets its claims beside table1's.
 experiment: paper_chosen
 role: paper
-sweep: ["model=aware,unaware", "+setting=chosen", "+scenario=all,behaviour_noncooperative,behaviour_ga3c,behaviour_static", detection=true]
+sweep: ["model=aware,unaware", "+setting=chosen", "+scenario=all,behaviour_noncooperative,behaviour_ga3c,behaviour_static", detection=true, learning=true]
 seeds: {smoke: 2, quick: 3, paper: 20}
 budget:
   smoke: [budget=smoke]
   quick: [budget=quick]
   paper: [budget=chosen]
+folder: chosen
+outputs: [runs, table1, learning, behaviour, detection, compare]
+compare: {with: table1, setting: chosen, file: claims_stated_vs_chosen.md}
