@@ -1,9 +1,10 @@
 """Composing and checking configuration: where Hydra overrides become library objects.
 
 The library's dataclasses hold the paper's constants once; this module registers
-their defaults as Hydra config-group options (``env/default``, ``pedestrian/*``,
-``scenario/*``, ``model/*``, ``mpc/paper``, ``train/default``) so that ``conf/``
-only adds what is the pipeline's own (budgets, tracking, paths, variants).
+their defaults in Hydra's ConfigStore under ``library/<group>/<option>``, and every
+option of a group is a file ``conf/<group>/<option>.yaml`` that composes the library's
+node through its defaults list and adds only what is the pipeline's own (names,
+budgets, tracking, paths, variants).
 Every job's configuration is composed and turned into library objects before any
 job runs; a bad override raises :class:`ConfigError`, which the entry points print
 as one paragraph and turn into exit code 2.
@@ -76,33 +77,42 @@ def _plain(value: Any) -> Any:
     return value
 
 
+#: Where :func:`register_library_defaults` stores the library's defaults: ``library/<group>/<option>``, which
+#: ``conf/<group>/<option>.yaml`` compose through their defaults lists. Not an option of any group.
+LIBRARY_GROUP = "library"
+
+
 def register_library_defaults() -> None:
-    """Store the library's defaults as config-group options (idempotent)."""
+    """Store the library's defaults under ``library/<group>/<option>`` (idempotent).
+
+    These nodes hold only values read from the library's dataclasses and registries; each
+    ``conf/<group>/<option>.yaml`` composes one of them and adds the pipeline's own keys.
+    """
     cs = ConfigStore.instance()
+
+    def store(group: str, name: str, node: dict[str, Any]) -> None:
+        cs.store(group=f"{LIBRARY_GROUP}/{group}", name=name, node=node)
+
     env = {k: _plain(v) for k, v in asdict(EnvConfig()).items() if k not in _ENV_PEDESTRIAN_FIELDS}
-    cs.store(group="env", name="default", node=env)
+    store("env", "default", env)
     for name, cls in PEDESTRIAN_POLICIES.items():
         params = inspect.signature(cls.__init__).parameters
         kwargs = {p.name: p.default for p in params.values() if p.name != "self" and p.default is not p.empty}
-        cs.store(group="pedestrian", name=name, node={"policy": name, "kwargs": kwargs})
+        store("pedestrian", name, {"policy": name, "kwargs": kwargs})
     for name, corruption in NOVEL_CONDITIONS.items():
-        cs.store(group="scenario", name=name, node={"name": name, "corruption": asdict(corruption)})
-    cs.store(group="scenario", name="all", node={"name": "all", "expand": list(SCENARIOS)})
+        store("scenario", name, {"name": name, "corruption": asdict(corruption)})
+    store("scenario", "all", {"name": "all", "expand": list(SCENARIOS)})
     # Behaviour shifts: clean observations of another pedestrian than the one trained on.
     identity = asdict(ObservationCorruption())
     for name in PEDESTRIAN_POLICIES:
-        cs.store(group="scenario", name=f"{BEHAVIOUR_PREFIX}{name}",
-                 node={"name": f"{BEHAVIOUR_PREFIX}{name}", "corruption": identity, "pedestrian": name})  # fmt: skip
-    ensemble = {k: _plain(v) for k, v in asdict(EnsembleConfig()).items() if k not in _ENSEMBLE_FIXED}
-    for name, aware in (("aware", True), ("unaware", False)):
-        cs.store(group="model", name=name, node={"name": name, "uncertainty_aware": aware, "ensemble": ensemble})
+        store("scenario", f"{BEHAVIOUR_PREFIX}{name}",
+              {"name": f"{BEHAVIOUR_PREFIX}{name}", "corruption": identity, "pedestrian": name})  # fmt: skip
+    store("model", "ensemble", {k: _plain(v) for k, v in asdict(EnsembleConfig()).items() if k not in _ENSEMBLE_FIXED})
     train = TrainConfig()
     mpc = {k: getattr(train, k) for k in _MPC_FIELDS}
     mpc["eval_lambda_var"] = train.lambda_var_end  # evaluation holds lambda_v at the schedule's end
-    cs.store(group="mpc", name="paper", node=mpc)
-    cs.store(group="train", name="default", node={k: getattr(train, k) for k in _TRAIN_FIELDS})
-    # Episodes drawn at random (the paper's); conf/layout/*.yaml fix start, goal and obstacle instead.
-    cs.store(group="layout", name="random", node={"name": "random", "options": None})
+    store("mpc", "paper", mpc)
+    store("train", "default", {k: getattr(train, k) for k in _TRAIN_FIELDS})
 
 
 if not OmegaConf.has_resolver("project_root"):
@@ -110,14 +120,8 @@ if not OmegaConf.has_resolver("project_root"):
 
 
 def group_options(group: str) -> list[str]:
-    """Every option of a config group: the library's registered ones and conf/<group>/*.yaml."""
-    register_library_defaults()
-    stored = ConfigStore.instance().repo.get(group, {})
-    names = {name.removesuffix(".yaml") for name in stored}
-    folder = CONF_DIR / group
-    if folder.is_dir():
-        names |= {p.stem for p in folder.glob("*.yaml")}
-    return sorted(names)
+    """Every option of a config group: the files conf/<group>/*.yaml."""
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
 
 
 def normalize_overrides(overrides: list[str]) -> list[str]:

@@ -1,0 +1,8 @@
+# The uncertainty-aware agent: the MPC weighs the ensemble's variance (lambda_v from the mpc group).
+# model.ensemble is safenav.ensemble.EnsembleConfig()'s defaults, registered by pipelines.config.register_library_defaults.
+defaults:
+  - /library/model/ensemble@ensemble
+  - _self_
+
+name: aware
+uncertainty_aware: true

@@ -1,0 +1,5 @@
+# Pedestrian policy 'static': its constructor's defaults as kwargs (safenav.pedestrians.PEDESTRIAN_POLICIES),
+# registered by pipelines.config.register_library_defaults.
+defaults:
+  - /library/pedestrian/static@_here_
+  - _self_
