@@ -53,19 +53,20 @@ LABELS = ("episode", "horizon")
 class TrainConfig:
     """Settings of one training session (defaults: the paper's where it states them)."""
 
-    num_cycles: int = 40
+    num_cycles: int = LinearSchedule.num_cycles
     episodes_per_cycle: int = 256
     train_steps_per_cycle: int = 300
     batch_size: int = 256
     learning_rate: float = 3e-3
     label: str = "horizon"
     label_horizon: int = 20
-    lambda_var_start: float = -50000.0
-    lambda_var_end: float = 200.0
+    #: the paper's cost weights and lambda_v schedule: the defaults of LinearSchedule and CostWeights
+    lambda_var_start: float = LinearSchedule.start
+    lambda_var_end: float = LinearSchedule.end
     #: cycles over which lambda_v rises; None = the whole session
     lambda_var_cycles: int | None = None
-    lambda_coll: float = 25.0
-    lambda_goal: float = 2.0
+    lambda_coll: float = CostWeights.lambda_coll
+    lambda_goal: float = CostWeights.lambda_goal
     class_balance: bool = False
     #: a cycle whose mean training loss exceeds this stops the session (None: never)
     max_loss: float | None = 10.0
