@@ -5,14 +5,16 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from safenav.ensemble import LSTMEnsemble
+from safenav.estimator import Estimator
 from safenav.mpc import MPC, CostWeights, UncertaintyCost
 
 __all__ = ["EnsembleAgent"]
 
 
 class EnsembleAgent:
-    """Acts in ``num_envs`` episodes at once with the MPC over an ensemble's MC-dropout samples.
+    """Acts in ``num_envs`` episodes at once with the MPC over an estimator's samples.
+
+    ``ensemble`` is any :class:`~safenav.estimator.Estimator` (an ``LSTMEnsemble`` by default).
 
     The agent keeps, per episode, the last ``history_length`` steps (observation and
     one-hot action taken) that the ensemble conditions on. Call :meth:`reset` for
@@ -22,7 +24,7 @@ class EnsembleAgent:
 
     def __init__(
         self,
-        ensemble: LSTMEnsemble,
+        ensemble: Estimator,
         weights: CostWeights,
         num_envs: int,
         *,

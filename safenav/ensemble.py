@@ -25,21 +25,35 @@ Layout and conventions:
   Masks are scaled by ``1 / keep_prob`` and drawn from a passed-in generator.
 - Samples come out as ``(members, dropout_samples, batch, primitives)``;
   :func:`sample_mean` and :func:`sample_variance` reduce over the N passes.
+
+:class:`LSTMEnsemble` is the estimator ``lstm_ensemble`` of :mod:`safenav.estimator`,
+the default of ``EnsembleConfig.estimator``; :func:`save_ensemble` and
+:func:`load_ensemble` are that module's :func:`~safenav.estimator.save_estimator` and
+:func:`~safenav.estimator.load_estimator`, which handle every registered estimator.
 """
 
 from __future__ import annotations
 
-import io
 import math
-from dataclasses import asdict, dataclass
-from pathlib import Path
-from typing import IO, Any
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from safenav._config import build, is_finite_number, plain_numbers, require_int
+from safenav.estimator import (
+    bootstrap_indices,
+    dropout_masks,
+    estimator_class,
+    load_estimator,
+    register_estimator,
+    sample_mean,
+    sample_mean_and_variance,
+    sample_variance,
+    save_estimator,
+)
 from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
@@ -60,7 +74,6 @@ BACKENDS = ("auto", "torch", "compiled")
 # Rows (dropout sample x episode) per chunk of the last-step computation; sized so that
 # one chunk's gate tensor (members x rows x 4 x P x H floats) stays within the L2 cache.
 _ROW_CHUNK = 96
-_FORMAT = "safenav.LSTMEnsemble/1"
 
 
 @dataclass(frozen=True)
@@ -76,9 +89,12 @@ class EnsembleConfig:
     history_length: int = 4
     obs_dim: int = OBS_DIM
     num_primitives: int = NUM_PRIMITIVES
+    #: the estimator class, by its name in safenav.estimator.ESTIMATORS
+    estimator: str = "lstm_ensemble"
 
     def __post_init__(self) -> None:
         plain_numbers(self)
+        estimator_class(self.estimator)  # ValueError naming the registered estimators
         for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
             require_int(name, getattr(self, name), 1)
         require_int("history_length", self.history_length, 0)
@@ -113,34 +129,11 @@ class EnsembleConfig:
         return build(cls, values, "ensemble setting")
 
 
-def sample_mean(samples: torch.Tensor) -> torch.Tensor:
-    """Mean over the N = members x dropout samples passes: ``(M, S, B, P) -> (B, P)``."""
-    return samples.mean(dim=(0, 1))
-
-
-def sample_mean_and_variance(samples: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Both reductions of :func:`sample_mean` and :func:`sample_variance` in one pass."""
-    flat = samples.reshape(-1, *samples.shape[2:])  # (N, B, P)
-    if flat.shape[0] < 2:
-        return flat.mean(dim=0), torch.zeros_like(flat[0])
-    var, mean = torch.var_mean(flat, dim=0, unbiased=True)
-    return mean, var
-
-
-def sample_variance(samples: torch.Tensor) -> torch.Tensor:
-    """Unbiased sample variance over the N passes: ``(M, S, B, P) -> (B, P)`` (zero when N = 1)."""
-    return sample_mean_and_variance(samples)[1]
-
-
-def bootstrap_indices(num_samples: int, num_members: int, rng: np.random.Generator) -> np.ndarray:
-    """One bootstrap sample per member: ``(members, num_samples)`` indices drawn with replacement."""
-    if num_samples < 1:
-        raise ValueError("the experience set is empty: collect episodes before resampling")
-    return rng.integers(0, num_samples, size=(num_members, num_samples))
-
-
+@register_estimator("lstm_ensemble")
 class LSTMEnsemble(nn.Module):
     """``num_members`` LSTMs with stacked weights (see the module docstring)."""
+
+    config_class = EnsembleConfig
 
     def __init__(self, config: EnsembleConfig | None = None, *, generator: torch.Generator | None = None) -> None:
         if config is not None and not isinstance(config, EnsembleConfig):
@@ -166,17 +159,14 @@ class LSTMEnsemble(nn.Module):
 
     # -- dropout masks -------------------------------------------------------------------------
     def draw_masks(self, rows: int, generator: torch.Generator | None, enabled: bool = True) -> dict[str, torch.Tensor]:
-        """Dropout masks ``(members, rows, width)`` per site, scaled by 1 / keep_prob (ones when disabled)."""
+        """Dropout masks ``(members, rows, width)`` per site, scaled by 1 / keep_prob (None for sites without dropout)."""
         cfg = self.config
         widths = {"input": cfg.input_size, "recurrent": cfg.hidden_size, "output": cfg.hidden_size}
-        active = [site for site in widths if enabled and site in cfg.dropout_sites and cfg.keep_prob < 1.0]
+        on = enabled and cfg.keep_prob < 1.0
+        active = {site: width for site, width in widths.items() if on and site in cfg.dropout_sites}
         masks: dict[str, torch.Tensor | None] = dict.fromkeys(widths)
-        if active:  # one draw for all sites, split into views
-            total = sum(widths[site] for site in active)
-            keep = torch.rand(cfg.num_members, rows, total, generator=generator) < cfg.keep_prob
-            scaled = keep.to(torch.float32).mul_(1.0 / cfg.keep_prob)
-            for site, part in zip(active, scaled.split([widths[site] for site in active], dim=-1), strict=True):
-                masks[site] = part
+        if active:
+            masks.update(dropout_masks(cfg.num_members, rows, active, cfg.keep_prob, generator))
         return masks
 
     # -- the recurrence --------------------------------------------------------------------------
@@ -383,24 +373,7 @@ class LSTMEnsemble(nn.Module):
         return lstm, head
 
 
-def save_ensemble(ensemble: LSTMEnsemble, file: str | Path | IO[bytes]) -> None:
-    """Write the weights and the configuration (a plain dict, loadable with ``weights_only=True``)."""
-    torch.save({"format": _FORMAT, "config": asdict(ensemble.config), "state_dict": ensemble.state_dict()}, file)
-
-
-def load_ensemble(file: str | Path | IO[bytes] | bytes) -> LSTMEnsemble:
-    """Read a file written by :func:`save_ensemble`; ValueError if it is not one or does not match."""
-    source = io.BytesIO(file) if isinstance(file, bytes) else file
-    try:
-        payload = torch.load(source, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - any unreadable file gets the same clear message
-        raise ValueError(f"{file!r} is not a saved safenav ensemble: {err}") from None
-    if not isinstance(payload, dict) or payload.get("format") != _FORMAT:
-        raise ValueError(f"{file!r} is not a saved safenav ensemble (expected format {_FORMAT!r})")
-    config = EnsembleConfig.from_dict(payload["config"])
-    ensemble = LSTMEnsemble(config)
-    try:
-        ensemble.load_state_dict(payload["state_dict"])
-    except RuntimeError as err:
-        raise ValueError(f"{file!r}: the weights do not match its configuration {config}: {err}") from None
-    return ensemble
+#: :func:`safenav.estimator.save_estimator`: writes any registered estimator, an LSTMEnsemble among them.
+save_ensemble = save_estimator
+#: :func:`safenav.estimator.load_estimator`: reads what :func:`save_ensemble` writes, dispatching by estimator name.
+load_ensemble = load_estimator

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from safenav._config import is_finite_number, plain_numbers, require_int
-from safenav.ensemble import sample_mean_and_variance
+from safenav.estimator import sample_mean_and_variance
 from safenav.primitives import PRIMITIVE_ANGLES
 from safenav.sim import OBS_FIELDS
 

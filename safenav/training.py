@@ -38,8 +38,9 @@ import torch
 
 from safenav._config import is_finite_number, plain_numbers, require_finite, require_int
 from safenav.agent import EnsembleAgent
-from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble
 from safenav.envs import PedestrianAvoidanceVectorEnv
+from safenav.estimator import Estimator, bootstrap_indices, build_estimator, minibatch_indices, train_step
 from safenav.mpc import CostWeights, LinearSchedule
 from safenav.novelty import CorruptObservationVector, ObservationCorruption
 from safenav.sim import EnvConfig
@@ -269,14 +270,18 @@ def _windows(inputs: np.ndarray, position: np.ndarray, index: np.ndarray, window
 
 
 def train_members(
-    ensemble: LSTMEnsemble,
+    ensemble: Estimator,
     optimizer: torch.optim.Optimizer,
     experience: ExperienceSet,
     config: TrainConfig,
     rng: np.random.Generator,
     generator: torch.Generator,
 ) -> float:
-    """Resample and retrain every member on its own bootstrap sample; return the mean training loss."""
+    """Resample and retrain every member on its own bootstrap sample; return the mean training loss.
+
+    Works for any :class:`~safenav.estimator.Estimator`: the estimator gives the logits of
+    windows (``sequence_logits``), this loop draws the data and takes the optimiser steps.
+    """
     if len(experience) == 0:
         raise ValueError("the experience set is empty: add episodes (ExperienceSet.add) before training")
     inputs, position, _, _ = experience.arrays()
@@ -290,22 +295,15 @@ def train_members(
     ensemble.train()
     losses = []
     for _ in range(config.train_steps_per_cycle):
-        pick = boot[
-            np.arange(boot.shape[0])[:, None], rng.integers(0, boot.shape[1], (boot.shape[0], config.batch_size))
-        ]
+        pick = minibatch_indices(boot, config.batch_size, rng)
         x, valid = _windows(inputs, position, pick, ensemble.config.window)  # (M, B, T, in)
-        y = torch.from_numpy(labels[pick])
         logits = ensemble.sequence_logits(x, valid, generator=generator)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y, pos_weight=pos_weight)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
+        losses.append(train_step(optimizer, logits, torch.from_numpy(labels[pick]), pos_weight))
     ensemble.eval()
     return float(np.mean(losses))
 
 
-def _check_divergence(ensemble: LSTMEnsemble, loss: float, cycle: int, config: TrainConfig) -> None:
+def _check_divergence(ensemble: Estimator, loss: float, cycle: int, config: TrainConfig) -> None:
     finite = all(bool(torch.isfinite(p).all()) for p in ensemble.parameters())
     too_big = config.max_loss is not None and loss > config.max_loss
     if math.isfinite(loss) and finite and not too_big:
@@ -341,7 +339,7 @@ def train_session(
     config = config or TrainConfig()
     seq = np.random.SeedSequence(seed)
     init_seed, dropout_seed, data_seed, env_seed = (int(s.generate_state(1)[0]) for s in seq.spawn(4))
-    ensemble = LSTMEnsemble(ensemble_config, generator=torch.Generator().manual_seed(init_seed))
+    ensemble = build_estimator(ensemble_config, generator=torch.Generator().manual_seed(init_seed))
     ensemble.eval()
     generator = torch.Generator().manual_seed(dropout_seed)
     rng = np.random.default_rng(data_seed)
