@@ -17,8 +17,8 @@ import numpy as np
 from pipelines.config import JobConfig, Novelty1DConfig
 from pipelines.jobs import JobSpec, verified_bytes
 
-_LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "ga3c", "mpc",
-            "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
+_LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "estimator", "ga3c",
+            "mpc", "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
 #: Library modules (under safenav/) whose code decides each kind's output, besides this module.
 KIND_CODE: dict[str, tuple[str, ...]] = {
     "train": _LIBRARY,
