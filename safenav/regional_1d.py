@@ -4,7 +4,7 @@ An agent at the origin picks a heading ``alpha`` at random and drives straight
 ``travel`` metres; an obstacle sits ``distance`` metres away at bearing ``beta``.
 The label is 1 if the straight path passes within the sum of the radii of the
 obstacle's centre. A two-layer fully connected network with MC-dropout and
-bootstrapping learns the label from ``(alpha, beta)``, trained only on obstacles
+bootstrapping (the helpers of :mod:`safenav.estimator`) learns the label from ``(alpha, beta)``, trained only on obstacles
 on the agent's right (``beta > 0``). On obstacles on the left (``beta < 0``) it
 should be wrong *and* uncertain for headings towards the obstacle.
 
@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from safenav.ensemble import bootstrap_indices, sample_mean_and_variance
+from safenav.estimator import bootstrap_indices, dropout_masks, minibatch_indices, sample_mean_and_variance, train_step
 
 __all__ = ["Geometry", "MLPEnsemble", "collision_label", "make_dataset", "train_mlp_ensemble"]
 
@@ -57,7 +57,11 @@ def make_dataset(num: int, rng: np.random.Generator, side: str = "right", geomet
 
 
 class MLPEnsemble(nn.Module):
-    """``num_members`` two-hidden-layer MLPs with stacked weights and MC-dropout on the hidden layers."""
+    """``num_members`` two-hidden-layer MLPs with stacked weights and MC-dropout on the hidden layers.
+
+    It predicts one probability per input, so its samples are ``(members, samples, batch, 1)``: the
+    estimators' layout with a single primitive.
+    """
 
     def __init__(self, num_members: int = 5, hidden: int = 32, keep_prob: float = 0.7, generator=None) -> None:
         super().__init__()
@@ -78,11 +82,11 @@ class MLPEnsemble(nn.Module):
     def logits(self, x: torch.Tensor, generator=None, dropout: bool = True) -> torch.Tensor:
         """``x`` (M, B, 2) -> logits (M, B); one dropout mask per row and layer."""
 
-        def drop(h: torch.Tensor) -> torch.Tensor:
+        def drop(h: torch.Tensor) -> torch.Tensor:  # h: (M, B, hidden)
             if not dropout or self.keep_prob == 1.0:
                 return h
-            keep = torch.rand(h.shape, generator=generator) < self.keep_prob
-            return h * keep / self.keep_prob
+            members, rows, width = h.shape
+            return h * dropout_masks(members, rows, {"hidden": width}, self.keep_prob, generator)["hidden"]
 
         h = drop(torch.relu(torch.baddbmm(self.b1, x, self.w1)))
         h = drop(torch.relu(torch.baddbmm(self.b2, h, self.w2)))
@@ -90,14 +94,14 @@ class MLPEnsemble(nn.Module):
 
     @torch.no_grad()
     def samples(self, x: np.ndarray, num_dropout_samples: int, generator=None) -> torch.Tensor:
-        """P(collision) for inputs ``(B, 2)``: ``(members, dropout_samples, B)``."""
+        """P(collision) for inputs ``(B, 2)``: ``(members, dropout_samples, B, 1)``."""
         inputs = torch.as_tensor(x, dtype=torch.float32)
         batch = inputs.expand(self.num_members, num_dropout_samples, *inputs.shape).reshape(self.num_members, -1, 2)
         probs = torch.sigmoid(self.logits(batch, generator))
-        return probs.reshape(self.num_members, num_dropout_samples, len(inputs))
+        return probs.reshape(self.num_members, num_dropout_samples, len(inputs), 1)
 
     def mean_and_variance(self, x: np.ndarray, num_dropout_samples: int = 20, generator=None):
-        mean, var = sample_mean_and_variance(self.samples(x, num_dropout_samples, generator)[..., None])
+        mean, var = sample_mean_and_variance(self.samples(x, num_dropout_samples, generator))
         return mean[:, 0].numpy(), var[:, 0].numpy()
 
 
@@ -111,12 +115,7 @@ def train_mlp_ensemble(
     model = MLPEnsemble(num_members, keep_prob=keep_prob, generator=generator)
     boot = bootstrap_indices(len(y), num_members, rng)  # (M, n)
     optimizer = torch.optim.Adam(model.parameters(), lr=learning_rate)
-    members = np.arange(num_members)[:, None]
     for _ in range(steps):
-        pick = boot[members, rng.integers(0, boot.shape[1], (num_members, batch))]
-        logits = model.logits(torch.from_numpy(x[pick]), generator)
-        loss = nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(y[pick]))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+        pick = minibatch_indices(boot, batch, rng)
+        train_step(optimizer, model.logits(torch.from_numpy(x[pick]), generator), torch.from_numpy(y[pick]))
     return model
