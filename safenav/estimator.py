@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 _FORMAT = "safenav.estimator/1"
-#: The format of files written before estimators had names: always an ``lstm_ensemble``.
+#: A format that records no estimator name: its files hold an ``lstm_ensemble``.
 _LSTM_FORMAT = "safenav.LSTMEnsemble/1"
 
 
