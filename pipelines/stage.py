@@ -137,7 +137,9 @@ def _next(store, train) -> str:
         return "collect cycle=0"
     cycle, stage = last
     if stage == ORDER[-1]:
-        return "none: the session is trained" if cycle + 1 >= train.job.train.num_cycles else f"collect cycle={cycle + 1}"
+        return (
+            "none: the session is trained" if cycle + 1 >= train.job.train.num_cycles else f"collect cycle={cycle + 1}"
+        )
     return f"{ORDER[ORDER.index(stage) + 1]} cycle={cycle}"
 
 

@@ -38,8 +38,9 @@ import torch
 
 from safenav._config import is_finite_number, plain_numbers, require_finite, require_int
 from safenav.agent import EnsembleAgent
-from safenav.ensemble import EnsembleConfig, LSTMEnsemble, bootstrap_indices
+from safenav.ensemble import EnsembleConfig
 from safenav.envs import PedestrianAvoidanceVectorEnv
+from safenav.estimator import Estimator, bootstrap_indices, build_estimator, minibatch_indices, train_step
 from safenav.mpc import CostWeights, LinearSchedule
 from safenav.novelty import CorruptObservationVector, ObservationCorruption
 from safenav.sim import EnvConfig
@@ -63,19 +64,20 @@ LABELS = ("episode", "horizon")
 class TrainConfig:
     """Settings of one training session (defaults: the paper's where it states them)."""
 
-    num_cycles: int = 40
+    num_cycles: int = LinearSchedule.num_cycles
     episodes_per_cycle: int = 256
     train_steps_per_cycle: int = 300
     batch_size: int = 256
     learning_rate: float = 3e-3
     label: str = "horizon"
     label_horizon: int = 20
-    lambda_var_start: float = -50000.0
-    lambda_var_end: float = 200.0
+    #: the paper's cost weights and lambda_v schedule: the defaults of LinearSchedule and CostWeights
+    lambda_var_start: float = LinearSchedule.start
+    lambda_var_end: float = LinearSchedule.end
     #: cycles over which lambda_v rises; None = the whole session
     lambda_var_cycles: int | None = None
-    lambda_coll: float = 25.0
-    lambda_goal: float = 2.0
+    lambda_coll: float = CostWeights.lambda_coll
+    lambda_goal: float = CostWeights.lambda_goal
     class_balance: bool = False
     #: a cycle whose mean training loss exceeds this stops the session (None: never)
     max_loss: float | None = 10.0
@@ -278,7 +280,7 @@ def _windows(inputs: np.ndarray, position: np.ndarray, index: np.ndarray, window
 
 
 def train_members(
-    ensemble: LSTMEnsemble,
+    ensemble: Estimator,
     optimizer: torch.optim.Optimizer,
     experience: ExperienceSet,
     config: TrainConfig,
@@ -287,7 +289,11 @@ def train_members(
     boot: np.ndarray | None = None,
 ) -> float:
     """Retrain every member on its own bootstrap sample ``boot`` ``(M, n)`` of the experience (drawn from ``rng``
-    when None); return the mean training loss."""
+    when None); return the mean training loss.
+
+    Works for any :class:`~safenav.estimator.Estimator`: the estimator gives the logits of
+    windows (``sequence_logits``), this loop draws the data and takes the optimiser steps.
+    """
     if len(experience) == 0:
         raise ValueError("the experience set is empty: add episodes (ExperienceSet.add) before training")
     inputs, position, _, _ = experience.arrays()
@@ -310,22 +316,15 @@ def train_members(
     ensemble.train()
     losses = []
     for _ in range(config.train_steps_per_cycle):
-        pick = boot[
-            np.arange(boot.shape[0])[:, None], rng.integers(0, boot.shape[1], (boot.shape[0], config.batch_size))
-        ]
+        pick = minibatch_indices(boot, config.batch_size, rng)
         x, valid = _windows(inputs, position, pick, ensemble.config.window)  # (M, B, T, in)
-        y = torch.from_numpy(labels[pick])
         logits = ensemble.sequence_logits(x, valid, generator=generator)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, y, pos_weight=pos_weight)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
+        losses.append(train_step(optimizer, logits, torch.from_numpy(labels[pick]), pos_weight))
     ensemble.eval()
     return float(np.mean(losses))
 
 
-def _check_divergence(ensemble: LSTMEnsemble, loss: float, cycle: int, config: TrainConfig) -> None:
+def _check_divergence(ensemble: Estimator, loss: float, cycle: int, config: TrainConfig) -> None:
     finite = all(bool(torch.isfinite(p).all()) for p in ensemble.parameters())
     too_big = config.max_loss is not None and loss > config.max_loss
     if math.isfinite(loss) and finite and not too_big:
@@ -339,7 +338,7 @@ def _check_divergence(ensemble: LSTMEnsemble, loss: float, cycle: int, config: T
 
 @dataclass
 class SessionResult:
-    ensemble: LSTMEnsemble
+    ensemble: Estimator
     cycles: list[dict[str, float]] = field(default_factory=list)
 
 
@@ -372,7 +371,7 @@ class Session:
         self.episode_options = episode_options
         seq = np.random.SeedSequence(seed)
         init_seed, dropout_seed, data_seed, self.env_seed = (int(s.generate_state(1)[0]) for s in seq.spawn(4))
-        self.ensemble = LSTMEnsemble(self.ensemble_config, generator=torch.Generator().manual_seed(init_seed))
+        self.ensemble = build_estimator(self.ensemble_config, generator=torch.Generator().manual_seed(init_seed))
         self.ensemble.eval()
         self.generator = torch.Generator().manual_seed(dropout_seed)
         self.rng = np.random.default_rng(data_seed)

@@ -21,9 +21,9 @@ def keyed(cfg, job) -> dict[str, Any]:
 def run(spec, out: Path) -> dict[str, Any]:
     import torch
 
-    from safenav.ensemble import LSTMEnsemble
+    from safenav.estimator import build_estimator
 
-    ensemble = LSTMEnsemble(spec.job.ensemble, generator=torch.Generator().manual_seed(spec.job.seed))
+    ensemble = build_estimator(spec.job.ensemble, generator=torch.Generator().manual_seed(spec.job.seed))
     return evaluate(ensemble, spec.job, spec.job.eval_lambda_var, out)
 
 

@@ -48,7 +48,6 @@ def run(spec, out: Path) -> dict[str, Any]:
     return {"metrics": metrics}
 
 
-
 def keyed(cfg, job) -> dict[str, Any]:
     from pipelines.config import build_novelty_1d
 
