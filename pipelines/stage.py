@@ -100,19 +100,24 @@ def run_stage(train, stage: str, cycle: int) -> tuple[Path, dict[str, float]]:
     from pipelines.kinds.train import CycleStore, new_session
     from safenav.training import STAGES as ORDER
 
-    with _job_lock(train):  # the session job and other stage commands wait for this stage
-        store = CycleStore.of(train)
+    store = CycleStore.of(train)
+    position = ORDER.index(stage)
+    before = (cycle - 1, ORDER[-1]) if position == 0 else (cycle, ORDER[position - 1])
+
+    def check() -> None:
         if store.has(cycle, stage):
             raise ConfigError(f"{stage} of cycle {cycle} is already in the session's store {store.folder}; "
                               f"the next stage to run is {_next(store, train)}")  # fmt: skip
-        position = ORDER.index(stage)
-        before = (cycle - 1, ORDER[-1]) if position == 0 else (cycle, ORDER[position - 1])
         if before[0] >= 0 and not store.has(*before):
             done = " (the session is finished and its store removed: sweep it with keep_cycles=true to keep it)" if (
                 load_result(train) is not None) else ""  # fmt: skip
             raise ConfigError(f"{stage} of cycle {cycle} reads {before[1]} of cycle {before[0]}, which is not in the "
                               f"session's store {store.folder}{done}; the next stage to run is "
                               f"{_next(store, train)}")  # fmt: skip
+
+    check()  # before the lock file is made: a refused stage writes nothing
+    with _job_lock(train):  # the session job and other stage commands wait for this stage
+        check()  # again: another command may have run a stage meanwhile
         session = new_session(train.job)
         if before[0] >= 0:
             store.restore(session, before)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import store_args
 
-from pipelines import jobs, reproduce, runners, sweep
+from pipelines import jobs, kinds, reproduce, sweep
 from pipelines.config import ConfigError, build_job, compose_config
 from safenav.envs import PedestrianAvoidanceVectorEnv
 
@@ -96,8 +96,8 @@ def test_a_layout_changes_the_cache_keys(tmp_path):
     specs = {}
     for layout in ("random", "easy"):
         job = build_job(compose_config([f"layout={layout}", "pedestrian=static", "+scenario=train"]))
-        train = jobs.train_spec(job, tmp_path)
-        specs[layout] = (train.key, jobs.evaluate_spec(job, tmp_path, train).key)
+        train = kinds.spec("train", job, tmp_path)
+        specs[layout] = (train.key, kinds.spec("evaluate", job, tmp_path, upstream={"train": train}).key)
     assert specs["random"][0] != specs["easy"][0] and specs["random"][1] != specs["easy"][1]
 
 
@@ -112,7 +112,13 @@ def _pipeline_imports(path) -> set[str]:
 
 
 def test_the_code_hash_covers_every_pipeline_module_a_job_runs():
-    assert _pipeline_imports(jobs.ROOT / "pipelines" / "runners.py") <= {"pipelines.config", "pipelines.jobs"}
+    # A kind's module may use the cache (jobs), the config dataclasses, the Kind type and the shared runner code
+    # (kinds.common, hashed into every kind's key); nothing else of pipelines/.
+    for name in kinds.registry():
+        module = jobs.ROOT / kinds.code_files(name)[0]
+        allowed = {"pipelines.config", "pipelines.jobs", "pipelines.kinds", "pipelines.kinds.common"}
+        assert _pipeline_imports(module) <= allowed, name
+    assert _pipeline_imports(jobs.ROOT / "pipelines" / "kinds" / "common.py") <= {"pipelines.jobs", "pipelines.kinds"}
 
 
 def test_each_kind_hashes_every_library_module_its_runner_imports(tmp_path):
@@ -122,16 +128,14 @@ def test_each_kind_hashes_every_library_module_its_runner_imports(tmp_path):
     script = f"""
 import json, sys
 from pathlib import Path
-from pipelines import jobs, sweep
+from pipelines import jobs, kinds, sweep
 cache = Path("{tmp_path}/cache")
-overrides = ["budget=smoke", "seed=0", "+scenario=noise", "detection=true", f"paths.cache={{cache}}",
-             "tracking.uri=sqlite:///{tmp_path}/mlflow.db"]
+overrides = ["budget=smoke", "seed=0", "+scenario=noise", "detection=true", "learning=true",
+             f"paths.cache={{cache}}", "tracking.uri=sqlite:///{tmp_path}/mlflow.db"]
 specs = {{s.kind: s for s in sweep.plan(overrides, prepare=False).jobs}}
 specs.update({{s.kind: s for s in sweep.plan([*overrides, "task=novelty_1d"], prepare=False).jobs}})
-collect = jobs.collect_spec(specs["train"].job, cache)
-specs.update(collect=collect, resample=jobs.resample_spec(specs["train"].job, cache, collect))
 loaded = {{}}
-for kind in ("train", "collect", "resample", "evaluate", "detect", "novelty_1d"):
+for kind in sorted(kinds.registry(), key=lambda k: kinds.get(k).task != "navigation"):  # the 1-D study last
     before = {{m for m in sys.modules if m.startswith("safenav")}}
     jobs.execute(specs[kind])
     after = {{m for m in sys.modules if m.startswith("safenav")}}
@@ -141,15 +145,16 @@ print(json.dumps(loaded))
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=jobs.ROOT)
     assert done.returncode == 0, done.stderr[-2000:]
     loaded = json.loads(done.stdout.splitlines()[-1])
-    assert set(loaded) == set(runners.KIND_CODE)
+    assert set(loaded) == set(kinds.registry())
 
     def names(modules):
         return {"__init__" if m == "safenav" else m.removeprefix("safenav.") for m in modules}
 
     # Everything loaded up to the end of the training (planning included) is the training's code.
-    assert names(loaded["train"]["all"]) <= set(runners.KIND_CODE["train"])
+    # Everything loaded before a kind ran is the code of the kinds before it, all of which hash LIBRARY.
+    assert names(loaded["train"]["all"]) <= set(kinds.get("train").library)
     for kind, found in loaded.items():
-        assert names(found["new"]) <= set(runners.KIND_CODE[kind]), (kind, found["new"])
+        assert names(found["new"]) <= set(kinds.get(kind).library), (kind, found["new"])
     # The check sees the imports it is meant to see.
     assert {"training", "ensemble", "sim"} <= names(loaded["train"]["all"])
     assert "render" in names(loaded["evaluate"]["new"]) and "detection" in names(loaded["detect"]["new"])
@@ -172,11 +177,12 @@ def test_editing_a_driver_keeps_the_keys_and_editing_job_code_changes_them(tmp_p
     before = fresh_code_version()
     assert before == real  # the copy hashes like the checkout
     for name in ("pipelines/reproduce.py", "pipelines/sweep.py", "pipelines/paper_results.py", "pipelines/jobs.py",
-                 "pipelines/config.py", "safenav/render.py", "safenav/detection.py"):  # fmt: skip
+                 "pipelines/config.py", "pipelines/kinds/__init__.py", "pipelines/kinds/detect.py",
+                 "pipelines/outputs.py", "safenav/render.py", "safenav/detection.py"):  # fmt: skip
         with (tmp_path / name).open("a") as f:
             f.write("\n# an edit that cannot change a training\n")
         assert fresh_code_version() == before, name
-    for name in ("pipelines/runners.py", "safenav/mpc.py", "safenav/training.py"):
+    for name in ("pipelines/kinds/train.py", "pipelines/kinds/common.py", "safenav/mpc.py", "safenav/training.py"):
         with (tmp_path / name).open("a") as f:
             f.write("\n# a job-code edit\n")
         assert fresh_code_version() != before, name
