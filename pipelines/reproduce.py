@@ -41,7 +41,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -49,7 +48,7 @@ from pathlib import Path
 
 import yaml
 
-from pipelines import episode_figures, paper_results, sweep
+from pipelines import episode_figures, paper_results, sweep, tracking
 from pipelines.checks import check_sweep
 from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
 from pipelines.jobs import code_version, verified_bytes
@@ -125,18 +124,6 @@ def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
         raise ConfigError(f"{path}: sweep and every budget entry must be lists of override strings")
     return Study(name, str(data["experiment"]), data["role"], tuple(data["sweep"]), dict(data["seeds"]),
                  {k: tuple(v) for k, v in data["budget"].items()}, seed_start, diagnosis)  # fmt: skip
-
-
-def source_commit() -> str:
-    """HEAD, with ``-dirty`` if a tracked file outside ``results/`` differs from it (the run rewrites results/)."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!results"],
-                               cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("-dirty" if dirty else "")
 
 
 def draw_episode_figures(plan: sweep.Plan, out: Path, stamp: str = "") -> dict:
@@ -218,7 +205,7 @@ def reproduce(argv: list[str] | None = None) -> int:
         print(f"error: --seeds must be at least 2 (confidence intervals need two), got {args.seeds}", file=sys.stderr)
         return 2
     started = time.perf_counter()
-    commit = source_commit()  # before the run rewrites results/
+    commit = tracking.git_commit(ignore=("results",))  # before the run rewrites results/
     plans: dict[str, sweep.Plan] = {}
     commands: dict[str, str] = {}
     seeds_of: dict[str, int] = {}

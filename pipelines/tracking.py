@@ -31,14 +31,18 @@ from pipelines.config import ROOT, ConfigError, tracking_dir
 PARAM_LIMIT = 500  # MLflow's length limit for a param value
 
 
-def git_commit() -> str:
+def git_commit(ignore: tuple[str, ...] = ()) -> str:
+    """HEAD, with ``-dirty`` if a tracked file differs from it (files under the folders ``ignore`` excepted);
+    "unknown" outside a git checkout."""
+    outside = ["--", ".", *(f":!{folder}" for folder in ignore)] if ignore else []
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", *outside], cwd=ROOT,
                                capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-        return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if dirty else "")
 
 
 def flatten(config: Any, prefix: str = "") -> dict[str, str]:

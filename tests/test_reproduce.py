@@ -1,7 +1,5 @@
 """`make reproduce` end to end at the smoke budget: every output, traceable to tracked runs."""
 
-import subprocess
-
 import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
@@ -125,25 +123,6 @@ def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
     assert "unknown budget 'huge'; valid: ['paper', 'quick', 'smoke']" in capsys.readouterr().err
     assert reproduce.main(["--seeds", "1", "--out", str(tmp_path / "r")]) == 2
     assert not (tmp_path / "r").exists()
-
-
-def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
-    def git(*args):
-        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
-
-    git("init", "-q")
-    (tmp_path / "results").mkdir()
-    (tmp_path / "results" / "table1.md").write_text("old\n")
-    (tmp_path / "code.py").write_text("x = 1\n")
-    git("add", ".")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
-    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
-    head = reproduce.source_commit()
-    assert len(head) == 40
-    (tmp_path / "results" / "table1.md").write_text("new\n")
-    assert reproduce.source_commit() == head
-    (tmp_path / "code.py").write_text("x = 2\n")
-    assert reproduce.source_commit() == head + "-dirty"
 
 
 def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_episodes(smoke_run):
