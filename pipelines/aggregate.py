@@ -28,6 +28,7 @@ from pipelines.config import (
     compose_config,
     lock_timeout,
 )
+from pipelines.paper_results import mean_ci
 from pipelines.tracking import check_store
 
 EXIT_BAD_INPUT = 2
@@ -125,11 +126,8 @@ def summarize(runs):
     for (budget, model, scenario), group in grouped:
         row = {"budget": budget, "model": model, "scenario": scenario, "seeds": group["seed"].nunique()}
         for metric in METRICS:
-            values = group[metric].dropna()
-            mean, std = values.mean(), values.std(ddof=1) if len(values) > 1 else math.nan
-            row[f"{metric}_mean"] = mean
-            row[f"{metric}_std"] = std
-            row[f"{metric}_ci95"] = 1.96 * std / math.sqrt(len(values)) if len(values) > 1 else math.nan
+            mean, std, ci, _ = mean_ci(group[metric])
+            row.update({f"{metric}_mean": mean, f"{metric}_std": std, f"{metric}_ci95": ci})
         out.append(row)
     return pd.DataFrame(out)
 
