@@ -29,7 +29,7 @@ from pipelines.config import (
     lock_timeout,
 )
 from pipelines.paper_results import mean_ci
-from pipelines.tracking import check_store
+from pipelines.tracking import check_store, mlflow_client
 
 EXIT_BAD_INPUT = 2
 METRICS = ("collision_rate", "goal_rate", "timeout_rate", "time_to_goal", "uncertainty_sum_var")
@@ -41,9 +41,7 @@ def finished_runs(uri: str, experiment: str, kind: str, keys: set[str] | None = 
     A FAILED or half-logged run is no result. ``keys`` (a sweep plan's job keys)
     keeps runs of other budgets or code versions in the same experiment out.
     """
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=uri)
+    client = mlflow_client(uri)
     found = client.get_experiment_by_name(experiment)
     if found is None:
         raise ConfigError(f"no MLflow experiment named {experiment!r} in {uri}; run a sweep with study={experiment}")
@@ -81,9 +79,8 @@ def load_runs(uri: str, experiment: str, keys: set[str] | None = None):
 def load_training_curves(uri: str, experiment: str, keys: set[str] | None = None):
     """One row per training cycle of every training run: its tags and the cycle's logged metrics."""
     import pandas as pd
-    from mlflow.tracking import MlflowClient
 
-    client = MlflowClient(tracking_uri=uri)
+    client = mlflow_client(uri)
     rows = []
     for run in finished_runs(uri, experiment, "train", keys):
         tags = run.data.tags

@@ -45,6 +45,15 @@ def git_commit(ignore: tuple[str, ...] = ()) -> str:
     return head + ("-dirty" if dirty else "")
 
 
+def mlflow_client(uri: str):
+    """An ``MlflowClient`` of the tracking store at ``uri`` (a fresh SQLite store's INFO notes silenced)."""
+    from mlflow.tracking import MlflowClient
+
+    # A fresh store announces its tables at INFO level on every first use: noise in the sweep's output.
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    return MlflowClient(tracking_uri=uri)
+
+
 def flatten(config: Any, prefix: str = "") -> dict[str, str]:
     """Nested dict -> ``{"a.b.c": "value"}`` strings, as MLflow params."""
     if isinstance(config, dict):
@@ -147,10 +156,7 @@ class Tracker:
     def __init__(self, uri: str, experiment: str, artifact_root: str | None = None,
                  lock_dir: Path | None = None) -> None:  # fmt: skip
         import mlflow
-        from mlflow.tracking import MlflowClient
 
-        # A fresh store announces its tables at INFO level on every first use: noise in the sweep's output.
-        logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
         folder = tracking_dir(uri)
         base = folder if folder is not None else lock_dir
         if uri.startswith(("http://", "https://")):
@@ -161,7 +167,7 @@ class Tracker:
         # migrated by two processes at once fails; the client migrates it when it is made).
         with self._lock("experiments"):
             mlflow.set_tracking_uri(uri)
-            self.client = MlflowClient(tracking_uri=uri)
+            self.client = mlflow_client(uri)
             found = self._retry(self.client.get_experiment_by_name, experiment)
             if found is None:
                 location = None if artifact_root is None else Path(artifact_root, experiment).as_uri()
