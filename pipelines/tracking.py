@@ -326,7 +326,3 @@ class Tracker:
                 self.client.log_artifact(run_id, str(path), None if str(parent) == "." else str(parent))
         self.client.set_terminated(run_id)
         return run_id
-
-    def child_runs(self, parent_id: str) -> list:
-        return self.client.search_runs([self.experiment_id], filter_string=f"tags.mlflow.parentRunId = '{parent_id}'",
-                                       max_results=10_000)  # fmt: skip

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import IO, Any
 
 import numpy as np
@@ -70,7 +70,6 @@ class EpisodeRecord:
     goal_reached: bool
     timeout: bool
     dt: float
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def num_steps(self) -> int:
