@@ -45,6 +45,7 @@ from pipelines.config import (
     check_writable,
     compose_config,
     group_options,
+    lock_timeout,
     normalize_overrides,
     task_of,
     tracking_dir,
@@ -180,9 +181,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
             detections.setdefault(detect.key, detect)
             row["detect"] = detect.key
         rows.append(row)
-    wait = settings["lock_timeout_s"]
-    if isinstance(wait, bool) or not isinstance(wait, int | float) or not 0 <= wait < float("inf"):
-        raise ConfigError(f"tracking.lock_timeout_s must be a number of seconds >= 0, got {wait!r}")
+    lock_timeout(cfg)  # ConfigError unless tracking.lock_timeout_s (the same in every job) is a number >= 0
     check_launcher(settings["launcher"], settings["tracking_uri"])
     if settings["launcher"]["name"] == "local":  # a Dask cluster runs one job per worker thread
         settings["n_jobs"] = effective_n_jobs(settings["n_jobs"], settings["oversubscribe"])
