@@ -28,7 +28,7 @@ from safenav.envs import PedestrianAvoidanceEnv
 from safenav.mpc import CostWeights
 from safenav.novelty import NOVEL_CONDITIONS, CorruptObservation
 from safenav.primitives import PRIMITIVE_ANGLES
-from safenav.render import EpisodeRecord, plot_episode
+from safenav.render import EpisodeRecord, plot_episode, record_episode
 from safenav.sim import EnvConfig
 
 SEARCH = 50
@@ -49,26 +49,15 @@ def run_episode(ensemble, weights: CostWeights, env_config: EnvConfig, seed: int
     env = CorruptObservation(PedestrianAvoidanceEnv(**env_config.to_kwargs()), NOVEL_CONDITIONS["noise"])
     agent = EnsembleAgent(ensemble, weights, 1, robot_speed=env_config.robot_speed, dt=env_config.dt,
                           generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    obs, info = env.reset(seed=seed)
-    steps, actions, states = [], [], [info["state"]]
-    done = False
-    while not done:
+    steps = []
+
+    def policy(obs: np.ndarray, info: dict) -> int:
         action, diag = agent.act(obs[None])
         agent.record(obs[None], action)
         steps.append({"state": info["state"], "obs": obs, "var": diag["var"][0]})
-        obs, _, terminated, truncated, info = env.step(int(action[0]))
-        actions.append(int(action[0]))
-        states.append(info["state"])
-        done = terminated or truncated
-    record = EpisodeRecord(
-        robot_position=np.array([s["robot_position"] for s in states]),
-        pedestrian_position=np.array([s["pedestrian_position"] for s in states]),
-        robot_goal=states[0]["robot_goal"], pedestrian_goal=states[0]["pedestrian_goal"],
-        robot_radius=float(states[0]["robot_radius"]), pedestrian_radius=float(states[0]["pedestrian_radius"]),
-        actions=np.array(actions), collision=bool(info["collision"]), goal_reached=bool(info["goal_reached"]),
-        timeout=bool(info["timeout"]), dt=env_config.dt,
-    )  # fmt: skip
-    return record, steps
+        return int(action[0])
+
+    return record_episode(env, policy, seed=seed), steps
 
 
 def _choose(aware, unaware, weights_aware, weights_unaware, env_config):

@@ -1,0 +1,55 @@
+"""The episodes behind the paper's single-episode figures (regional_uncertainty.png, trajectories.png)."""
+
+import numpy as np
+import pytest
+import torch
+
+from pipelines.episode_figures import run_episode
+from safenav.agent import EnsembleAgent
+from safenav.ensemble import EnsembleConfig, LSTMEnsemble
+from safenav.envs import PedestrianAvoidanceEnv
+from safenav.mpc import CostWeights
+from safenav.novelty import NOVEL_CONDITIONS, CorruptObservation
+from safenav.sim import EnvConfig
+
+
+def _step_by_step(ensemble, weights, env_config, seed):
+    """The episode as a plain loop over env.step: every state the env returned, and the agent's per-step values."""
+    env = CorruptObservation(PedestrianAvoidanceEnv(**env_config.to_kwargs()), NOVEL_CONDITIONS["noise"])
+    agent = EnsembleAgent(ensemble, weights, 1, robot_speed=env_config.robot_speed, dt=env_config.dt,
+                          generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    obs, info = env.reset(seed=seed)
+    states, steps, actions, done = [info["state"]], [], [], False
+    while not done:
+        action, diag = agent.act(obs[None])
+        agent.record(obs[None], action)
+        steps.append({"state": info["state"], "obs": obs, "var": diag["var"][0]})
+        obs, _, terminated, truncated, info = env.step(int(action[0]))
+        actions.append(int(action[0]))
+        states.append(info["state"])
+        done = terminated or truncated
+    return states, steps, actions, info
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_figure_episode_records_every_state_and_variance_of_the_run(seed):
+    ensemble = LSTMEnsemble(EnsembleConfig(num_members=2, num_dropout_samples=3),
+                            generator=torch.Generator().manual_seed(0))  # fmt: skip
+    env_config = EnvConfig(goal_distance=(2.0, 2.5))
+    weights = CostWeights(200.0)
+    record, steps = run_episode(ensemble, weights, env_config, seed)
+    states, ref_steps, actions, info = _step_by_step(ensemble, weights, env_config, seed)
+    assert record.num_steps == len(actions) == len(steps) > 0
+    np.testing.assert_array_equal(record.robot_position, [s["robot_position"] for s in states])
+    np.testing.assert_array_equal(record.pedestrian_position, [s["pedestrian_position"] for s in states])
+    np.testing.assert_array_equal(record.actions, actions)
+    np.testing.assert_array_equal(record.robot_goal, states[0]["robot_goal"])
+    np.testing.assert_array_equal(record.pedestrian_goal, states[0]["pedestrian_goal"])
+    assert (record.collision, record.goal_reached, record.timeout) == (info["collision"], info["goal_reached"],
+                                                                        info["timeout"])  # fmt: skip
+    assert record.dt == env_config.dt and record.robot_radius == states[0]["robot_radius"]
+    for got, want in zip(steps, ref_steps, strict=True):
+        np.testing.assert_array_equal(got["obs"], want["obs"])
+        np.testing.assert_array_equal(got["var"], want["var"])
+        np.testing.assert_array_equal(got["state"]["robot_position"], want["state"]["robot_position"])
+        assert got["state"]["robot_heading"] == want["state"]["robot_heading"]
