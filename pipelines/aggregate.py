@@ -1,8 +1,12 @@
 """Tables and figures from the tracked runs of a study: ``python -m pipelines.aggregate study=NAME``.
 
-Reads every evaluation run of the study's MLflow experiment (one per model, seed
-and scenario), and writes to ``<paths.results>/aggregate/<study>/`` (git-ignored, apart from
-the committed results):
+Reads the evaluation runs of the study's MLflow experiment (one per model, seed
+and scenario) of one budget and one code version (the runs' ``budget`` and
+``code_version`` tags): by default those of the code version of the most recent
+run; ``budget=NAME`` and ``+code_version=VERSION`` choose them. A choice that no run
+matches, or an experiment whose chosen code version ran at several budgets and no
+``budget=...``, is an error naming the budgets and code versions found. It writes to
+``<paths.results>/aggregate/<study>/`` (git-ignored, apart from the committed results):
 
 - ``runs.csv``: one row per evaluation run (its tags and metrics);
 - ``summary.csv`` and ``summary.md``: per model and scenario, the mean, standard
@@ -18,6 +22,8 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections import Counter
+from datetime import UTC, datetime
 from pathlib import Path
 
 from pipelines.config import (
@@ -55,6 +61,56 @@ def finished_runs(uri: str, experiment: str, kind: str, keys: set[str] | None = 
         seen.add(key)
         chosen.append(run)
     return chosen
+
+
+def _tag(run, name: str) -> str:
+    return run.data.tags.get(name, "unknown")
+
+
+def _found(runs) -> str:
+    """The code versions of ``runs``, the most recent first, each with its budgets and run counts."""
+    latest: dict[str, int] = {}
+    for run in runs:
+        version = _tag(run, "code_version")
+        latest[version] = max(latest.get(version, 0), run.info.start_time or 0)
+    counts = Counter((_tag(r, "code_version"), _tag(r, "budget")) for r in runs)
+    parts = []
+    for version in sorted(latest, key=lambda v: (-latest[v], v)):
+        when = datetime.fromtimestamp(latest[version] / 1000, UTC).strftime("%Y-%m-%d %H:%M UTC")
+        budgets = ", ".join(f"budget {b}: {n} run{'s' if n != 1 else ''}"
+                            for (v, b), n in sorted(counts.items()) if v == version)  # fmt: skip
+        parts.append(f"{version} ({budgets}; latest {when})")
+    return "code versions found, the most recent first: " + "; ".join(parts)
+
+
+def choose_runs(uri: str, experiment: str, budget: str | None = None,
+                code_version: str | None = None) -> tuple[set[str], str, str]:  # fmt: skip
+    """The config hashes of the FINISHED evaluation runs of one budget and one code version, and those two.
+
+    ``code_version`` None: that of the most recently started run (of ``budget``, if given); ``budget``
+    None: the one budget of that code version's runs. ConfigError, naming what was found, if the choice
+    matches no run or leaves runs of several budgets.
+    """
+    runs = finished_runs(uri, experiment, "evaluate")
+    if not runs:
+        raise ConfigError(f"experiment {experiment!r} has no evaluation runs yet")
+    chosen = [r for r in runs if budget is None or _tag(r, "budget") == budget]
+    if not chosen:
+        budgets = ", ".join(sorted({_tag(r, "budget") for r in runs}))
+        raise ConfigError(f"experiment {experiment!r} has no evaluation runs of budget {budget!r}; budgets found: "
+                          f"{budgets} ({_found(runs)})")  # fmt: skip
+    if code_version is None:
+        code_version = _tag(max(chosen, key=lambda r: r.info.start_time or 0), "code_version")
+    chosen = [r for r in chosen if _tag(r, "code_version") == code_version]
+    at = "" if budget is None else f" at budget {budget!r}"
+    if not chosen:
+        raise ConfigError(f"experiment {experiment!r} has no evaluation runs of code version {code_version!r}{at}; "
+                          f"{_found(runs)}; choose one with +code_version=VERSION")  # fmt: skip
+    budgets = sorted({_tag(r, "budget") for r in chosen})
+    if len(budgets) > 1:
+        raise ConfigError(f"experiment {experiment!r} has evaluation runs of code version {code_version!r} at "
+                          f"budgets {', '.join(budgets)}: choose one with budget=NAME ({_found(runs)})")  # fmt: skip
+    return {r.data.tags["config_hash"] for r in chosen}, budgets[0], code_version
 
 
 def load_runs(uri: str, experiment: str, keys: set[str] | None = None):
@@ -136,6 +192,11 @@ def stamp_of(runs) -> str:
     return f"budget{'s' if len(budgets) > 1 else ''} {', '.join(budgets)}, {seeds} seed{'s' if seeds != 1 else ''}"
 
 
+def _key(override: str) -> str:
+    """The key of a ``key=value`` override (without Hydra's ``+``, ``++`` or ``~``)."""
+    return override.lstrip("+~").split("=", 1)[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     from mlflow.exceptions import MlflowException
@@ -146,8 +207,11 @@ def main(argv: list[str] | None = None) -> int:
     if flags is not None:
         print(f"error: {flags}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    versions = [a.split("=", 1)[1] for a in args if _key(a) == "code_version"]  # this CLI's own option
+    args = [a for a in args if _key(a) != "code_version"]
     try:
         cfg = compose_config(args)
+        budget = str(cfg.budget.get("name", "custom")) if any(_key(a) == "budget" for a in args) else None
         out = check_results_location(cfg)  # the study's name, and its folder, before anything is read or made
         uri = check_tracking_uri(cfg)
         wait = lock_timeout(cfg)
@@ -155,7 +219,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"there is no tracking store at {uri} (MLflow would make an empty one); run a sweep "
                               f"first, or point tracking.uri at its store")  # fmt: skip
         check_store(uri, wait)
-        runs = load_runs(uri, check_name(cfg.tracking.experiment, "tracking.experiment"))
+        experiment = check_name(cfg.tracking.experiment, "tracking.experiment")
+        keys, budget, version = choose_runs(uri, experiment, budget, versions[-1] if versions else None)
+        runs = load_runs(uri, experiment, keys)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -163,20 +229,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: cannot read the tracking store {str(cfg.tracking.uri)!r}: {str(err).splitlines()[0]}",
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
-    if runs.empty:
-        print(f"error: experiment {cfg.tracking.experiment!r} has no evaluation runs yet", file=sys.stderr)
-        return EXIT_BAD_INPUT
     out.mkdir(parents=True, exist_ok=True)
     runs.sort_values(["model", "scenario", "seed"]).to_csv(out / "runs.csv", index=False)
     summary = summarize(runs)
     summary.to_csv(out / "summary.csv", index=False)
     stamp = stamp_of(runs)
-    (out / "summary.md").write_text(f"Experiment `{cfg.tracking.experiment}`: {stamp}.\n\n"
+    (out / "summary.md").write_text(f"Experiment `{experiment}`: {stamp}, code version `{version}`.\n\n"
                                     + summary.to_markdown(index=False, floatfmt=".4g") + "\n")  # fmt: skip
     from pipelines.paper_results import plot_collisions  # the same two-panel figure as make reproduce's
 
     plot_collisions(runs, out / "collisions.png", stamp)
-    print(f"{len(runs)} evaluation runs -> {out}/summary.csv, summary.md, runs.csv, collisions.png")
+    print(f"{len(runs)} evaluation runs (budget {budget}, code version {version}) -> {out}/summary.csv, summary.md, "
+          "runs.csv, collisions.png")  # fmt: skip
     return 0
 
 
