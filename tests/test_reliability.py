@@ -21,17 +21,16 @@ from pathlib import Path
 import pytest
 from conftest import result_metrics, store_args
 
-from pipelines import sweep
-from pipelines.config import ROOT
+from pipelines import jobs, runners, sweep
+from pipelines.config import ROOT, JobConfig
+from pipelines.tracking import mlflow_client
 
 TRAIN_JOBS, EVAL_JOBS = 2, 10  # model=aware, seed=0,1 x the five scenarios
 
 
 def job_runs(tmp: Path, experiment: str = "sweep") -> list:
     """Every run of the experiment except the sweeps' parent runs (deleted runs are not listed)."""
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
+    client = mlflow_client(f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         return []
@@ -152,45 +151,124 @@ def test_sigkilled_parent_then_rerun_finishes_with_every_job_once(tmp_path):
     assert_each_job_once(tmp_path)
 
 
-def test_a_run_left_running_by_a_killed_parent_is_replaced(tmp_path):
-    """A parent killed between creating a job's MLflow run and finishing it leaves a RUNNING run behind."""
+# -- hand-made cache entries and tracking stores ----------------------------------------------------
+
+UNIT = "unit"  # a job kind of these tests only: its runner writes FILES and returns METRICS
+FILES = {"ensemble.pt": bytes(range(256)) * 40, "cycles.csv": b"cycle,loss\n0,1.5\n1,0.5\n",
+         "episodes.csv": b"episode,collision\n0,0\n1,1\n", "trajectories/episode_0.png": b"\x89PNG-ish" * 50}  # fmt: skip
+METRICS = {"unit/collision_rate": 0.25, "unit/goal_rate": 0.75}
+
+
+@pytest.fixture
+def unit_kind(monkeypatch) -> list[Path]:
+    """The kind ``unit`` in the runners (and in the code versions); the list collects each run's output folder."""
+    calls: list[Path] = []
+
+    def run(spec: jobs.JobSpec, out: Path) -> dict:
+        calls.append(out)
+        for name, data in FILES.items():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            (out / name).write_bytes(data)
+        return {"metrics": dict(METRICS)}
+
+    monkeypatch.setitem(runners.RUNNERS, UNIT, run)
+    monkeypatch.setitem(runners.KIND_CODE, UNIT, ("__init__",))
+    return calls
+
+
+def unit_spec(cache: Path, seed: int = 0) -> jobs.JobSpec:
+    from safenav.ensemble import EnsembleConfig
+    from safenav.sim import EnvConfig
+    from safenav.training import TrainConfig
+
+    job = JobConfig(seed=seed, model="aware", uncertainty_aware=True, env=EnvConfig(), ensemble=EnsembleConfig(),
+                    train=TrainConfig(), eval_lambda_var=0.0, eval_episodes=1, scenario=None, corruption=None)  # fmt: skip
+    return jobs.JobSpec(UNIT, job, cache, keyed={"seed": seed})
+
+
+def write_entry(spec: jobs.JobSpec, metrics: dict | None = None) -> dict:
+    """A finished cache entry of ``spec`` made by hand: FILES and a result.json with the checksums of
+    :func:`pipelines.jobs.execute` (every file's SHA-256 and the content's own)."""
+    import hashlib
+
+    folder = spec.path
+    for name, data in FILES.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+    result = {"kind": spec.kind, "key": spec.key, "label": spec.label, "upstream": list(spec.upstream),
+              "config": jobs._jsonable(spec.keyed), "resolved": {}, "code_version": spec.code, "compute_s": 1.0,
+              "metrics": dict(METRICS if metrics is None else metrics),
+              "files": {name: hashlib.sha256(data).hexdigest() for name, data in sorted(FILES.items())}}  # fmt: skip
+    result["checksum"] = jobs._content_checksum(result)
+    (folder / "result.json").write_text(json.dumps(result, indent=2, sort_keys=True))
+    return result
+
+
+@pytest.fixture(scope="module")
+def empty_store(tmp_path_factory) -> Path:
+    """A tracking store with the experiment ``sweep`` and no runs (copied by :func:`fresh_store`: migrating a
+    new SQLite file is the slow part)."""
     from pipelines.tracking import Tracker
 
-    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
-    assert sweep.main(args) == 0
-    finished = {r.data.tags["config_hash"]: r for r in job_runs(tmp_path)}
-    key, run = next(iter(finished.items()))
-    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "sweep")
-    tracker.client.delete_run(run.info.run_id)  # as if it had never been finished...
-    half = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train"})  # ...but begun
-    assert sweep.main(args) == 0
+    folder = tmp_path_factory.mktemp("store")
+    Tracker(f"sqlite:///{folder / 'mlflow.db'}", "sweep", artifact_root=str(folder / "artifacts"))
+    return folder / "mlflow.db"
+
+
+def fresh_store(tmp: Path, empty_store: Path):
+    """A Tracker of the experiment ``sweep`` in a copy of ``empty_store`` at ``tmp/mlruns/mlflow.db``."""
+    import shutil
+
+    from pipelines.tracking import Tracker
+
+    (tmp / "mlruns").mkdir(exist_ok=True)
+    shutil.copy(empty_store, tmp / "mlruns" / "mlflow.db")
+    return Tracker(f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}", "sweep", artifact_root=str(tmp / "artifacts"))
+
+
+def test_a_hand_made_entry_is_a_finished_job(tmp_path, unit_kind):
+    """The entries of these tests are what execute writes: read back as they are, and not computed again."""
+    spec = unit_spec(tmp_path / "cache")
+    made = write_entry(spec)
+    assert jobs.load_result(spec) == made
+    assert jobs.execute(spec) == {**made, "cached": True} and unit_kind == []
+
+
+def _logged(tmp: Path, empty_store: Path):
+    """A store with one FINISHED run of a hand-made cache entry, as a sweep logs it: (tracker, key, run id)."""
+    spec = unit_spec(tmp / "cache")
+    write_entry(spec)
+    tracker = fresh_store(tmp, empty_store)
+    run_id = tracker.log_job(jobs.load_result(spec), spec.path, None, {"model": "aware"})
+    return tracker, spec, run_id
+
+
+def test_a_run_left_running_by_a_killed_parent_is_replaced(tmp_path, unit_kind, empty_store):
+    """A parent killed between creating a job's MLflow run and finishing it leaves a RUNNING run behind."""
+    tracker, spec, run_id = _logged(tmp_path, empty_store)
+    tracker.client.delete_run(run_id)  # as if it had never been finished, but begun:
+    half = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": spec.key, "kind": UNIT})
+    again = tracker.log_job(jobs.load_result(spec), spec.path, None, {"model": "aware"})  # what the next sweep does
     runs = job_runs(tmp_path)
-    assert half.info.run_id not in {r.info.run_id for r in runs}
-    assert sorted(r.data.tags["config_hash"] for r in runs) == sorted(finished)
-    assert all(r.info.status == "FINISHED" for r in runs)
+    assert [r.info.run_id for r in runs] == [again] and half.info.run_id != again
+    assert runs[0].info.status == "FINISHED" and runs[0].data.tags["config_hash"] == spec.key
+    assert runs[0].data.metrics["unit/collision_rate"] == METRICS["unit/collision_rate"]
 
 
-def test_a_run_being_logged_by_a_live_process_is_left_alone(tmp_path):
-    from pipelines.tracking import _HOST, Tracker
+def test_a_run_being_logged_by_a_live_process_is_left_alone(tmp_path, unit_kind, empty_store):
+    from pipelines.tracking import _HOST
 
-    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
-    assert sweep.main(args) == 0
-    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "sweep")
-    key = next(iter({r.data.tags["config_hash"] for r in job_runs(tmp_path)}))
-    live = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": key, "kind": "train",
+    tracker, spec, run_id = _logged(tmp_path, empty_store)
+    live = tracker.client.create_run(tracker.experiment_id, tags={"config_hash": spec.key, "kind": UNIT,
                                                                    "safenav.host": _HOST, "safenav.pid": "1"})  # fmt: skip
-    assert sweep.main(args) == 0  # finds the finished run; pid 1 is alive, so its RUNNING one stays
-    statuses = sorted(r.info.status for r in job_runs(tmp_path) if r.data.tags["config_hash"] == key)
+    # The next sweep finds the finished run; pid 1 is alive, so its RUNNING one stays.
+    assert tracker.log_job(jobs.load_result(spec), spec.path, None, {"model": "aware"}) == run_id
+    statuses = sorted(r.info.status for r in job_runs(tmp_path) if r.data.tags["config_hash"] == spec.key)
     assert statuses == ["FINISHED", "RUNNING"]
     assert live.info.run_id in {r.info.run_id for r in job_runs(tmp_path)}
 
 
 # -- corruption -------------------------------------------------------------------------------------
-
-
-def _entry(tmp: Path, kind: str) -> Path:
-    (folder,) = [p for p in (tmp / "cache" / kind).iterdir() if p.is_dir() and not p.name.startswith(".")]
-    return folder
 
 
 def _truncate(path: Path) -> None:
@@ -210,43 +288,81 @@ def _edit_metric(path: Path) -> None:  # valid JSON, wrong content
 
 
 @pytest.mark.parametrize(
-    "kind, name, damage",
+    "name, damage",
     [
-        ("train", "ensemble.pt", _truncate),
-        ("train", "ensemble.pt", _garble),
-        ("train", "cycles.csv", lambda p: p.unlink()),
-        ("train", "result.json", _truncate),
-        ("evaluate", "result.json", _edit_metric),
-        ("evaluate", "episodes.csv", _garble),
+        ("ensemble.pt", _truncate),
+        ("ensemble.pt", _garble),
+        ("cycles.csv", lambda p: p.unlink()),
+        ("trajectories/episode_0.png", lambda p: p.unlink()),
+        ("result.json", _truncate),
+        ("result.json", _edit_metric),
+        ("result.json", lambda p: p.unlink()),
+        ("episodes.csv", _garble),
     ],
 )
-def test_a_damaged_cache_entry_is_detected_and_recomputed(tmp_path, capsys, kind, name, damage):
-    args = ["scenario=noise", "seed=0", "n_jobs=1", *store_args(tmp_path)]
-    assert sweep.main(args) == 0
-    capsys.readouterr()
-    original = json.loads((_entry(tmp_path, kind) / "result.json").read_text())
-    damage(_entry(tmp_path, kind) / name)
+def test_a_damaged_cache_entry_is_detected_and_recomputed(tmp_path, unit_kind, name, damage):
+    from pipelines.jobs import CorruptEntry
+
+    spec = unit_spec(tmp_path / "cache")
+    original = write_entry(spec)
+    damage(spec.path / name)
+    with pytest.raises(CorruptEntry):
+        jobs.load_result(spec)
     with pytest.warns(UserWarning, match="moved aside"):
-        assert sweep.main(args) == 0
-    assert "(1 computed, 1 from the cache)" in capsys.readouterr().out
-    redone = json.loads((_entry(tmp_path, kind) / "result.json").read_text())
+        redone = jobs.execute(spec)
+    assert not redone["cached"] and len(unit_kind) == 1  # computed again, once
     assert redone["metrics"] == original["metrics"] and redone["files"] == original["files"]
-    aside = list((tmp_path / "cache" / kind).glob(".corrupt-*"))
+    assert jobs.load_result(spec) == {k: v for k, v in redone.items() if k != "cached"}
+    aside = list((tmp_path / "cache" / UNIT).glob(".corrupt-*"))
     assert len(aside) == 1  # kept for inspection, never read again
+    assert jobs.execute(spec)["cached"] and len(unit_kind) == 1
 
 
-def test_a_model_file_is_read_and_checked_in_one_go(tmp_path):
+def test_a_model_file_is_read_and_checked_in_one_go(tmp_path, unit_kind):
     """The bytes an evaluation loads are the bytes that were checked: damage after any check is caught."""
     from pipelines.jobs import CorruptEntry, verified_bytes
 
-    assert sweep.main(["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]) == 0
-    entry = _entry(tmp_path, "train")
-    assert (
-        verified_bytes(tmp_path / "cache", "train", entry.name, "ensemble.pt") == (entry / "ensemble.pt").read_bytes()
-    )
-    _garble(entry / "ensemble.pt")
+    spec = unit_spec(tmp_path / "cache")
+    write_entry(spec)
+    assert verified_bytes(tmp_path / "cache", UNIT, spec.key, "ensemble.pt") == FILES["ensemble.pt"]
+    _garble(spec.path / "ensemble.pt")
     with pytest.raises(CorruptEntry, match="ensemble.pt is missing or does not match its checksum"):
-        verified_bytes(tmp_path / "cache", "train", entry.name, "ensemble.pt")
+        verified_bytes(tmp_path / "cache", UNIT, spec.key, "ensemble.pt")
+    with pytest.raises(CorruptEntry, match="no file 'model.pt' recorded"):
+        verified_bytes(tmp_path / "cache", UNIT, spec.key, "model.pt")
+
+
+def test_a_dead_holders_temporary_folder_is_removed_by_the_next_holder(tmp_path, unit_kind):
+    """A process killed mid-job leaves ``.<key>-*`` behind; whoever takes the job's lock next removes it."""
+    spec = unit_spec(tmp_path / "cache")
+    other = unit_spec(tmp_path / "cache", seed=1)
+    stale = spec.path.parent / f".{spec.key}-dead1234"
+    (stale / "trajectories").mkdir(parents=True)
+    (stale / "ensemble.pt").write_bytes(FILES["ensemble.pt"][:100])  # half written
+    untouched = spec.path.parent / f".{other.key}-live5678"  # another job's: not this lock holder's to remove
+    untouched.mkdir()
+    result = jobs.execute(spec)
+    assert not result["cached"] and not stale.exists() and untouched.is_dir()
+    assert sorted(p.name for p in spec.path.parent.iterdir() if p.is_dir()) == sorted([spec.key, untouched.name])
+    assert jobs.load_result(spec)["files"] == result["files"]
+
+
+def test_a_twin_that_finished_first_is_kept(tmp_path, unit_kind, monkeypatch):
+    """On a file system that ignores flock, a twin may rename its entry into place first: its verified entry
+    stays, this run's output is dropped."""
+    spec = unit_spec(tmp_path / "cache")
+    run = runners.RUNNERS[UNIT]
+
+    def raced(spec_: jobs.JobSpec, out: Path) -> dict:
+        twin = write_entry(spec_, metrics={"unit/collision_rate": 0.5})  # the twin's, told apart by its metrics
+        raced.twin = twin
+        return run(spec_, out)
+
+    monkeypatch.setitem(runners.RUNNERS, UNIT, raced)
+    result = jobs.execute(spec)
+    assert {k: v for k, v in result.items() if k != "cached"} == raced.twin
+    assert jobs.load_result(spec) == raced.twin
+    assert [p.name for p in spec.path.parent.iterdir() if p.is_dir()] == [spec.key]  # no temporary folder left
 
 
 def test_a_truncated_model_file_gives_a_clear_error(tmp_path):
@@ -264,20 +380,19 @@ def test_a_truncated_model_file_gives_a_clear_error(tmp_path):
 # -- locked and read-only tracking stores -----------------------------------------------------------
 
 
-def test_a_locked_tracking_store_gives_a_clear_error(tmp_path, capsys):
-    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
-    assert sweep.main(args) == 0
-    capsys.readouterr()
+def test_a_locked_tracking_store_gives_a_clear_error(tmp_path, capsys, empty_store):
+    fresh_store(tmp_path, empty_store)
     holder = sqlite3.connect(tmp_path / "mlruns" / "mlflow.db")
     holder.execute("BEGIN EXCLUSIVE")  # another process holding the store
+    args = ["scenario=train", "seed=1", "n_jobs=1", *store_args(tmp_path), "tracking.lock_timeout_s=1"]
     try:
-        assert sweep.main([*args, "seed=1", "tracking.lock_timeout_s=1"]) == 2
+        assert sweep.main(args) == 2
     finally:
         holder.rollback()
         holder.close()
     err = capsys.readouterr().err
     assert "mlflow.db' is unusable: database is locked (waited 1 s" in err and "Another process holds it" in err
-    assert len(cache_entries(tmp_path)) == 2  # nothing of seed 1 was computed
+    assert cache_entries(tmp_path) == {}  # nothing was computed
 
 
 def _immutable(path: Path, on: bool) -> bool:
@@ -285,10 +400,8 @@ def _immutable(path: Path, on: bool) -> bool:
     return result.returncode == 0
 
 
-def test_a_read_only_tracking_store_gives_a_clear_error(tmp_path, capsys):
-    args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
-    assert sweep.main(args) == 0
-    capsys.readouterr()
+def test_a_read_only_tracking_store_gives_a_clear_error(tmp_path, capsys, empty_store):
+    fresh_store(tmp_path, empty_store)
     db = tmp_path / "mlruns" / "mlflow.db"
     if os.geteuid() == 0:  # root writes through file modes; the immutable flag stops even root
         if not _immutable(db, True):
@@ -296,12 +409,12 @@ def test_a_read_only_tracking_store_gives_a_clear_error(tmp_path, capsys):
     else:
         db.chmod(0o444)
     try:
-        assert sweep.main([*args, "seed=1"]) == 2
+        assert sweep.main(["scenario=train", "seed=1", "n_jobs=1", *store_args(tmp_path)]) == 2
     finally:
         _immutable(db, False) if os.geteuid() == 0 else db.chmod(0o644)
     err = capsys.readouterr().err
     assert "mlflow.db' is read-only" in err and "tracking.uri" in err
-    assert len(cache_entries(tmp_path)) == 2
+    assert cache_entries(tmp_path) == {}
 
 
 def _listing(folder: Path) -> dict[str, bytes | None]:
@@ -335,8 +448,10 @@ def _block_writes(folder: Path, on: bool) -> bool:
 
 
 def test_a_job_that_failed_then_finished_keeps_one_record(tmp_path, capsys):
-    """A job that failed on a cache refusing writes (a full disk), rerun once the space is back, ends up as one
+    """A job that failed on a cache refusing writes (a full disk), logged once it has finished, ends up as one
     FINISHED run: the finished run replaces its FAILED ones."""
+    from pipelines.tracking import Tracker
+
     args = ["scenario=train", "seed=0", "n_jobs=1", *store_args(tmp_path)]
     blocked = tmp_path / "cache" / "train"
     blocked.mkdir(parents=True)
@@ -349,13 +464,16 @@ def test_a_job_that_failed_then_finished_keeps_one_record(tmp_path, capsys):
     assert "1 job(s) failed" in capsys.readouterr().err
     (failed,) = job_runs(tmp_path)
     assert failed.info.status == "FAILED" and failed.data.tags["kind"] == "train"
-    assert sweep.main(args) == 0
-    runs = job_runs(tmp_path)
-    assert sorted(r.data.tags["kind"] for r in runs) == ["evaluate", "train"]
-    assert all(r.info.status == "FINISHED" for r in runs)
-    assert failed.data.tags["config_hash"] in {r.data.tags["config_hash"] for r in runs}
-    assert failed.info.run_id not in {r.info.run_id for r in runs}
-    assert_each_job_once(tmp_path, jobs=2)
+    assert cache_entries(tmp_path) == {}
+    # The rerun's training, once the space is back: its result logged as the sweep logs it.
+    (spec,) = sweep.plan(args, prepare=False).trains
+    assert spec.key == failed.data.tags["config_hash"]
+    result = write_entry(spec)
+    tracker = Tracker(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}", "sweep")
+    run_id = tracker.log_job(result, spec.path, None, {"model": "aware"})
+    (run,) = job_runs(tmp_path)
+    assert run.info.run_id == run_id != failed.info.run_id and run.info.status == "FINISHED"
+    assert run.data.tags["config_hash"] == failed.data.tags["config_hash"]
 
 
 @pytest.mark.slow
