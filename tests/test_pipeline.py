@@ -6,14 +6,13 @@ import pytest
 from conftest import result_metrics, store_args
 
 from pipelines import aggregate, sweep
+from pipelines.tracking import mlflow_client
 
 SCENARIOS = ["train", "noise", "dropped", "mask_vel", "mask_pos"]
 
 
 def runs(tmp: Path, experiment: str = "sweep"):
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
+    client = mlflow_client(f"sqlite:///{tmp / 'mlruns' / 'mlflow.db'}")
     exp = client.get_experiment_by_name(experiment)
     return [] if exp is None else client.search_runs([exp.experiment_id], max_results=1000)
 
@@ -57,9 +56,7 @@ def test_sweep_creates_the_expected_runs(finished_sweep):
         assert f"computed in {run.data.metrics['job/compute_s']:.1f} s" in run.data.tags["mlflow.note.content"]
     assert parents[0].info.status == "FINISHED" and parents[0].data.tags["budget"] == "smoke"
     assert "12 of 12 jobs finished (12 computed in this run)" in parents[0].data.tags["mlflow.note.content"]
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=f"sqlite:///{finished_sweep / 'mlruns' / 'mlflow.db'}")
+    client = mlflow_client(f"sqlite:///{finished_sweep / 'mlruns' / 'mlflow.db'}")
     history = client.get_metric_history(trains[0].info.run_id, "train/loss")
     assert [m.step for m in history] == [0, 1]  # one point per training cycle
     artifacts = {a.path for a in client.list_artifacts(evaluations[0].info.run_id)}
@@ -83,8 +80,12 @@ def test_changing_an_evaluation_parameter_reruns_only_evaluations(finished_sweep
 
 
 def test_metrics_do_not_depend_on_n_jobs(finished_sweep, tmp_path):
+    """A second sweep from scratch, with another n_jobs, gives the same numbers to the bit."""
     assert sweep.main(["model=aware", "+scenario=all", "seed=0,1", "n_jobs=1", *store_args(tmp_path)]) == 0
-    assert eval_metrics(tmp_path) == eval_metrics(finished_sweep)
+    results = eval_metrics(tmp_path)
+    assert len(results) == 10 and results == eval_metrics(finished_sweep)  # floats compared exactly
+    by_seed = {seed: [m for (_, s, _), m in sorted(results.items()) if s == seed] for seed in ("0", "1")}
+    assert by_seed["0"] != by_seed["1"]  # different seeds, different episodes and models
 
 
 def test_aggregate_writes_tables(finished_sweep):

@@ -1,5 +1,6 @@
 """What survives what: killed workers and parents, damaged cache entries, locked stores, two sweeps at once,
-determinism, divergence and safe defaults. The sweeps here run at the smoke budget.
+divergence and safe defaults. The sweeps here run at the smoke budget; the cache and store faults are made by
+hand on entries and runs of a test-only job kind (determinism over n_jobs: tests/test_pipeline.py).
 
 The fault-injection tests that start sweeps as separate processes and kill them carry the ``slow`` marker
 (`make test-all`); the rest run in `make test`.
@@ -19,7 +20,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import result_metrics, store_args
+from conftest import store_args
 
 from pipelines import jobs, runners, sweep
 from pipelines.config import ROOT, JobConfig
@@ -537,30 +538,6 @@ def test_two_overlapping_sweeps_at_once_compute_each_job_once(tmp_path):
     computed = sum(int(re.search(r"\((\d+) computed", out).group(1)) for out, _ in outputs)
     assert computed == 3 + 15  # the shared seed's six jobs were computed by one sweep only
     assert_each_job_once(tmp_path, jobs=3 + 15)
-
-
-# -- determinism ------------------------------------------------------------------------------------
-
-
-def _eval_metrics(tmp: Path) -> dict:
-    return {
-        (r.data.tags["model"], r.data.tags["seed"], r.data.tags["scenario"]): result_metrics(r.data.metrics)
-        for r in job_runs(tmp)
-        if r.data.tags.get("kind") == "evaluate"
-    }
-
-
-def test_the_same_study_gives_bit_identical_metrics_with_any_n_jobs(tmp_path):
-    args = ["scenario=train,noise", "seed=0,1"]
-    results = []
-    for run, n_jobs in enumerate((1, 1, 2)):
-        folder = tmp_path / f"run{run}"
-        assert sweep.main([*args, f"n_jobs={n_jobs}", *store_args(folder)]) == 0
-        results.append(_eval_metrics(folder))
-    assert len(results[0]) == 4
-    assert results[0] == results[1] == results[2]  # floats compared exactly
-    by_seed = {seed: [m for (_, s, _), m in sorted(results[0].items()) if s == seed] for seed in ("0", "1")}
-    assert by_seed["0"] != by_seed["1"]  # different seeds, different episodes and models
 
 
 # -- divergence -------------------------------------------------------------------------------------
