@@ -30,7 +30,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, fields
@@ -38,7 +37,7 @@ from pathlib import Path
 
 import yaml
 
-from pipelines import sweep
+from pipelines import sweep, tracking
 from pipelines.checks import check_sweep
 from pipelines.config import ROOT, ConfigError, allows_external, check_output_location, compose_config
 from pipelines.jobs import code_version
@@ -176,18 +175,6 @@ def study_names(folder: Path = STUDIES_DIR) -> tuple[str, ...]:
 STUDY_NAMES = study_names()
 
 
-def source_commit() -> str:
-    """HEAD, with ``-dirty`` if a tracked file outside ``results/`` differs from it (the run rewrites results/)."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!results"],
-                               cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("-dirty" if dirty else "")
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", default="paper", help="smoke, quick or paper")
@@ -253,7 +240,7 @@ def reproduce(argv: list[str] | None = None) -> int:
         print(f"error: --seeds must be at least 2 (confidence intervals need two), got {args.seeds}", file=sys.stderr)
         return 2
     started = time.perf_counter()
-    commit = source_commit()  # before the run rewrites results/
+    commit = tracking.git_commit(ignore=("results",))  # before the run rewrites results/
     plans: dict[str, sweep.Plan] = {}
     commands: dict[str, str] = {}
     seeds_of: dict[str, int] = {}

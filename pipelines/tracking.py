@@ -31,14 +31,27 @@ from pipelines.config import ROOT, ConfigError, tracking_dir
 PARAM_LIMIT = 500  # MLflow's length limit for a param value
 
 
-def git_commit() -> str:
+def git_commit(ignore: tuple[str, ...] = ()) -> str:
+    """HEAD, with ``-dirty`` if a tracked file differs from it (files under the folders ``ignore`` excepted);
+    "unknown" outside a git checkout."""
+    outside = ["--", ".", *(f":!{folder}" for folder in ignore)] if ignore else []
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", *outside], cwd=ROOT,
                                capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
-        return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def mlflow_client(uri: str):
+    """An ``MlflowClient`` of the tracking store at ``uri`` (a fresh SQLite store's INFO notes silenced)."""
+    from mlflow.tracking import MlflowClient
+
+    # A fresh store announces its tables at INFO level on every first use: noise in the sweep's output.
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    return MlflowClient(tracking_uri=uri)
 
 
 def flatten(config: Any, prefix: str = "") -> dict[str, str]:
@@ -143,10 +156,7 @@ class Tracker:
     def __init__(self, uri: str, experiment: str, artifact_root: str | None = None,
                  lock_dir: Path | None = None) -> None:  # fmt: skip
         import mlflow
-        from mlflow.tracking import MlflowClient
 
-        # A fresh store announces its tables at INFO level on every first use: noise in the sweep's output.
-        logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
         folder = tracking_dir(uri)
         base = folder if folder is not None else lock_dir
         if uri.startswith(("http://", "https://")):
@@ -157,7 +167,7 @@ class Tracker:
         # migrated by two processes at once fails; the client migrates it when it is made).
         with self._lock("experiments"):
             mlflow.set_tracking_uri(uri)
-            self.client = MlflowClient(tracking_uri=uri)
+            self.client = mlflow_client(uri)
             found = self._retry(self.client.get_experiment_by_name, experiment)
             if found is None:
                 location = None if artifact_root is None else Path(artifact_root, experiment).as_uri()
@@ -316,7 +326,3 @@ class Tracker:
                 self.client.log_artifact(run_id, str(path), None if str(parent) == "." else str(parent))
         self.client.set_terminated(run_id)
         return run_id
-
-    def child_runs(self, parent_id: str) -> list:
-        return self.client.search_runs([self.experiment_id], filter_string=f"tags.mlflow.parentRunId = '{parent_id}'",
-                                       max_results=10_000)  # fmt: skip

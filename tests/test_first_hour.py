@@ -127,14 +127,14 @@ def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("sweep: planning")
     assert out[1] == "plan sweep: budget smoke; models aware; scenarios train; seeds 0; MLflow experiment 'sweep'"
-    assert out[2] == ("plan sweep: 2 jobs (1 training(s), 1 evaluation(s)): 0 cached, 2 to compute; time unknown "
+    assert out[2] == ("plan sweep: 2 jobs (1 train, 1 evaluate): 0 cached, 2 to compute; time unknown "
                       "(no finished job of the same kind and size in the cache yet)")  # fmt: skip
     # The README's sweep at this size: both models; the estimate comes from the compute times the cache recorded
     # for jobs of the same kind and size (the aware ones), and says that the unaware ones are unknown.
     every = sweep.plan(["+scenario=all", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"], prepare=False)
     described, counted = progress.plan_lines("sweep", every)
     assert "models aware, unaware; scenarios dropped, mask_pos, mask_vel, noise, train; seeds 0" in described
-    assert re.fullmatch(r"plan sweep: 12 jobs \(2 training\(s\), 10 evaluation\(s\)\): 2 cached, 10 to compute; "
+    assert re.fullmatch(r"plan sweep: 12 jobs \(2 train, 10 evaluate\): 2 cached, 10 to compute; "
                         r"at least about \d+ (s|min) on \d+ worker\(s\), from the median compute time of past jobs "
                         r"of the same kind and size; unknown for 6 job\(s\) never run at this size", counted), counted  # fmt: skip
 

@@ -76,6 +76,18 @@ def test_sessions_are_counted_as_well_as_episodes():
     assert (row["sessions_fewer_collisions"], row["sessions_more_collisions"]) == (4, 0)
 
 
-def test_a_bad_counterpart_names_the_valid_ones():
-    with pytest.raises(ValueError, match=r"unknown counterpart 'bogus'; valid: \['untrained', 'without_variance'\]"):
-        learning.counterpart_key(None, "bogus")
+def test_a_plan_without_learning_counterparts_says_how_to_get_them(tmp_path):
+    from conftest import store_args
+
+    from pipelines import sweep
+
+    plan = sweep.plan([*store_args(tmp_path), "+scenario=train"], prepare=False)
+    with pytest.raises(ValueError, match="the plan has no learning counterparts: sweep it with learning=true"):
+        learning.load_episodes(plan)
+    with_learning = sweep.plan([*store_args(tmp_path), "+scenario=train,noise,mask_pos", "learning=true"],
+                               prepare=False)  # fmt: skip
+    # Counterparts for the clean and noisy evaluations only; lambda_v = 0 for the aware model's own.
+    assert sorted(s.job.scenario for s in with_learning.of("evaluate_untrained")) == ["noise", "train"]
+    assert sorted(s.job.scenario for s in with_learning.of("evaluate_without_variance")) == ["noise", "train"]
+    unaware = sweep.plan([*store_args(tmp_path), "+scenario=train", "learning=true", "model=unaware"], prepare=False)
+    assert len(unaware.of("evaluate_untrained")) == 1 and not unaware.of("evaluate_without_variance")

@@ -1,7 +1,5 @@
 """`make reproduce` end to end at the smoke budget: every output, traceable to tracked runs."""
 
-import subprocess
-
 import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
@@ -53,7 +51,7 @@ def test_every_output_is_written(smoke_run):
     assert "at budget `smoke`, 2 seeds" in (out / "learning.md").read_text()
     assert "budget `smoke`" in (out / "gentle" / "claims.md").read_text()
     readme = (out / "README.md").read_text()
-    assert "budget: `smoke`; seeds per study: table1 2, local_minima 2, novelty_1d 2" in readme
+    assert "budget: `smoke`; seeds per study: local_minima 2, novelty_1d 2, table1 2" in readme
     for study in reproduce.STUDY_NAMES:
         assert f"- `{study}` (" in readme and "python -m pipelines.sweep " in readme
     assert "'seed=range(0,2)'" in readme and " seed=range(" not in readme  # the commands paste into a shell
@@ -127,25 +125,6 @@ def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
-def test_the_commit_ignores_what_the_run_itself_rewrites(tmp_path, monkeypatch):
-    def git(*args):
-        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
-
-    git("init", "-q")
-    (tmp_path / "results").mkdir()
-    (tmp_path / "results" / "table1.md").write_text("old\n")
-    (tmp_path / "code.py").write_text("x = 1\n")
-    git("add", ".")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
-    monkeypatch.setattr(reproduce, "ROOT", tmp_path)
-    head = reproduce.source_commit()
-    assert len(head) == 40
-    (tmp_path / "results" / "table1.md").write_text("new\n")
-    assert reproduce.source_commit() == head
-    (tmp_path / "code.py").write_text("x = 2\n")
-    assert reproduce.source_commit() == head + "-dirty"
-
-
 def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_episodes(smoke_run):
     out, uri = smoke_run
     client = MlflowClient(tracking_uri=uri)
@@ -162,13 +141,13 @@ def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_epis
         assert len(untrained) == 2 * 2 * models and all(r.info.status == "FINISHED" for r in untrained)
         parent = client.search_runs([found.experiment_id], filter_string="tags.kind = 'sweep'")[0].info.run_id
         rates: dict = {}
+        evaluations = {tuple(r.data.tags[k] for k in ("model", "seed", "scenario")): r for r in
+                       client.search_runs([found.experiment_id], filter_string="tags.kind = 'evaluate'")}  # fmt: skip
         for run in untrained:
             tags = run.data.tags
-            trained = client.get_run(tags["trained_run"])
-            assert trained.info.status == "FINISHED" and trained.data.tags["kind"] == "evaluate"
-            assert tags["mlflow.parentRunId"] == parent
-            assert all(trained.data.tags[k] == tags[k] for k in ("model", "seed", "scenario"))
-            assert run.data.params["agent"] == "untrained"
+            trained = evaluations[tuple(tags[k] for k in ("model", "seed", "scenario"))]
+            assert trained.info.status == "FINISHED" and tags["mlflow.parentRunId"] == parent
+            assert tags["agent"] == "untrained" and tags["upstream"] == ""  # an untrained agent reads no training
             for agent, r in (("untrained", run), ("trained", trained)):
                 rates.setdefault((tags["model"], tags["scenario"], agent), []).append(
                     r.data.metrics["eval/collision_rate"])  # fmt: skip
@@ -177,7 +156,8 @@ def test_learning_compares_trained_and_untrained_agents_on_the_same_tracked_epis
         assert {r.data.tags["model"] for r in without} <= {"aware"} and len(without) == aware
         # lambda_v = 0: the variance term separates no primitive; the trained run it repeats uses lambda_v = 200
         assert all(r.data.metrics["eval/spread_var_term"] == 0.0 for r in without)
-        assert all(client.get_run(r.data.tags["trained_run"]).data.metrics["eval/spread_var_term"] > 0 for r in without)
+        assert all(evaluations[tuple(r.data.tags[k] for k in ("model", "seed", "scenario"))].data.metrics[
+            "eval/spread_var_term"] > 0 for r in without)  # fmt: skip
         assert summary.groupby("model")["without_variance_goal_rate"].count().get("aware", 0) == aware // 2
         assert summary.groupby("model")["without_variance_goal_rate"].count().get("unaware", 0) == 0
         for row in summary.itertuples():
@@ -203,15 +183,18 @@ def test_learning_finds_its_runs_instead_of_running_them_again(smoke_run, tmp_pa
     experiment = client.get_experiment_by_name("paper_smoke").experiment_id
 
     def counterparts() -> set[str]:
-        return {r.info.run_id for kind in learning.COUNTERPARTS.values()
+        return {r.info.run_id for kind in ("evaluate_untrained", "evaluate_without_variance")
                 for r in client.search_runs([experiment], filter_string=f"tags.kind = '{kind}'")}  # fmt: skip
 
     before = counterparts()
     assert len(before) == 8 + 4  # untrained for every evaluation, without_variance for the aware ones
-    parent = client.search_runs([experiment], filter_string="tags.kind = 'sweep'")[0].info.run_id
-    assert set(learning.run(plan, parent)) == before
-    assert counterparts() == before
-    # A plan whose evaluations were never run is refused before anything is evaluated.
+    # The counterparts are jobs of the sweep: a second run finds them all in the cache and logs none again.
+    outcome = sweep.run(plan)
+    assert all(r["cached"] for r in outcome["results"]) and counterparts() == before
+    assert len(learning.load_episodes(plan)) == 2 * 2 * 2 * 4 * 2 + 2 * 2 * 4  # trained + untrained, + w/o variance
+    # A plan whose evaluations were never run is refused before anything is read.
     fresh = sweep.plan(study.overrides("smoke", 3, 1, extra), prepare=False)
-    with pytest.raises(RuntimeError, match=r"no FINISHED evaluation run for .*seed=2.*run the study first"):
-        learning.run(fresh, parent)
+    with pytest.raises(
+        RuntimeError, match=r"no FINISHED evaluate run for (aware|unaware) seed 2 .*run the study first"
+    ):
+        learning.load_episodes(fresh)

@@ -8,7 +8,8 @@ cycle store, ``<cache>/train/.<key>.cycles/<cycle>/<stage>/``, as it finishes:
 - ``resample/``: ``boot.npy`` (each member's bootstrap indices into the experience) and ``state.pt``;
 - ``train/``: ``state.pt`` (the weights, the optimiser and both random streams) and ``metrics.json``.
 
-A session killed mid-way resumes from its last finished stage, with the same numbers
+A session killed or interrupted mid-way resumes from its last finished stage (a session that
+raises, e.g. diverges, leaves no store), with the same numbers
 as one run straight through, and the stage commands (``python -m pipelines.collect
 cycle=K ...``, :mod:`pipelines.stage`) run one stage of one cycle from the previous
 stage's output. When the session is done its weights and per-cycle metrics go into
@@ -110,9 +111,10 @@ class CycleStore:
         if last is None:
             return None
         cycle, stage = last
-        state = torch.load(self.stage_dir(cycle, stage) / STATE, weights_only=True)
+        folder = self.stage_dir(cycle, stage)
+        state = torch.load(folder / STATE, weights_only=True)
         if stage == "resample":
-            state["boot"] = np.load(self.stage_dir(cycle, stage) / BOOT).astype(np.int64)
+            state["boot"] = np.load(folder / BOOT).astype(np.int64)
         session.restore(state, [self.batch(c) for c in range(cycle + 1)])  # every batch up to this cycle's
         return last
 
@@ -152,13 +154,19 @@ def run(spec, out: Path) -> dict[str, Any]:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=job.train.num_cycles, initial=session.cycle, desc=spec.label, unit="cycle", leave=False)
-    while not session.finished:
-        stage = session.next_stage
-        output = getattr(session, stage)()
-        store.write(session, stage, output)
-        if bar is not None and stage == "train":
-            bar.update(1)
-            bar.set_postfix(collisions=f"{output['collision_rate']:.2f}", goals=f"{output['goal_rate']:.2f}")
+    try:
+        while not session.finished:
+            stage = session.next_stage
+            output = getattr(session, stage)()
+            store.write(session, stage, output)
+            if bar is not None and stage == "train":
+                bar.update(1)
+                bar.set_postfix(collisions=f"{output['collision_rate']:.2f}", goals=f"{output['goal_rate']:.2f}")
+    except Exception:
+        # A session that fails (diverges, say) would fail again from its store: nothing of it is kept. A stopped
+        # one (Ctrl-C, a killed process) keeps its store and resumes from it.
+        store.remove()
+        raise
     if bar is not None:
         bar.close()
     save_ensemble(session.ensemble, out / "ensemble.pt")
