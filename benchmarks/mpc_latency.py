@@ -5,9 +5,11 @@ Prints the figures and writes results/benchmarks/mpc_latency.json: ``median_ms``
 cost and argmin included); ``naive_median_ms``, the same decision made by a Python
 loop over the 100 forward passes of per-member ``nn.LSTM`` modules with dropout;
 ``speedup`` (naive / ours); and ``batched_decisions_per_s`` with 64 episodes
-decided in one call, with the median time of that call's parts (``batched_breakdown_ms``:
-drawing the masks, the compiled kernel, the mean and variance). Targets: median <= 1.0 ms,
-speedup >= 20, >= 20,000 decisions/s.
+decided in one call by the default estimator (``dropout_sites``), with the median time of
+that call's parts (``batched_breakdown_ms``: drawing the masks, the compiled kernel, the mean
+and variance), and ``batched_decisions_per_s_all_sites`` with masks on the input, the
+recurrent state and the output. Targets: median <= 1.0 ms, speedup >= 20, >= 20,000
+decisions/s.
 The window has a fixed length, so a decision costs the same at every step of an episode.
 
     python benchmarks/mpc_latency.py [--decisions 1500]
@@ -27,7 +29,7 @@ import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 
 from safenav.agent import EnsembleAgent  # noqa: E402
-from safenav.ensemble import EnsembleConfig, LSTMEnsemble  # noqa: E402
+from safenav.ensemble import DROPOUT_SITES, EnsembleConfig, LSTMEnsemble  # noqa: E402
 from safenav.mpc import CostWeights, time_to_goal  # noqa: E402
 
 BATCH = 64
@@ -123,18 +125,17 @@ def main() -> None:
         return {name: _common.median(v) for name, v in parts.items()}
 
     breakdown = batched_breakdown(ensemble)
-    # The same weights with dropout on the output only: each member's LSTM then runs
-    # once per episode and the 20 output masks make the samples.
-    output_only = LSTMEnsemble(EnsembleConfig(dropout_sites=("output",)))
-    output_only.load_state_dict(ensemble.state_dict())
-    batched_output_only = batched_rate(output_only)
+    # The same weights with masks at every site: each of the 100 samples then runs its own LSTM.
+    all_sites = LSTMEnsemble(EnsembleConfig(dropout_sites=DROPOUT_SITES))
+    all_sites.load_state_dict(ensemble.state_dict())
+    batched_all_sites = batched_rate(all_sites)
     figures = {
         "median_ms": _common.median(ours),
         "p95_ms": float(np.percentile(ours, 95)),
         "naive_median_ms": _common.median(naive),
         "speedup": _common.median(naive) / _common.median(ours),
         "batched_decisions_per_s": _common.median(batched),
-        "batched_decisions_per_s_output_only": _common.median(batched_output_only),
+        "batched_decisions_per_s_all_sites": _common.median(batched_all_sites),
         "batched_call_ms": BATCH / _common.median(batched) * 1e3,
         "batched_breakdown_ms": breakdown,
         "dropout_sites": list(cfg.dropout_sites),
@@ -154,7 +155,10 @@ def main() -> None:
     print(
         f"batched ({BATCH} episodes per call): {figures['batched_decisions_per_s']:,.0f} decisions/s (target >= 20,000)"
     )
-    print(f"  with dropout on the output only: {figures['batched_decisions_per_s_output_only']:,.0f} decisions/s")
+    print(
+        f"  with masks at every site ({', '.join(DROPOUT_SITES)}): {figures['batched_decisions_per_s_all_sites']:,.0f} "
+        "decisions/s"
+    )
     print(
         f"  one call of {BATCH}: {figures['batched_call_ms']:.1f} ms; of it (medians, ms): "
         + ", ".join(f"{k} {v:.2f}" for k, v in breakdown.items())

@@ -21,8 +21,8 @@ Layout and conventions:
 - MC-dropout uses explicit masks, the same at every step of a sequence (variational
   dropout for RNNs, Gal & Ghahramani 2016), on the sites named in
   ``dropout_sites``: ``input`` (the step's input vector), ``recurrent`` (the
-  state fed back into the gates) and ``output`` (the last state before the head).
-  Masks are scaled by ``1 / keep_prob`` and drawn from a passed-in generator.
+  state fed back into the gates) and ``output`` (the last state before the head);
+  by default the output only (:data:`DEFAULT_DROPOUT_SITES`). Masks are scaled by ``1 / keep_prob`` and drawn from a passed-in generator.
 - Samples come out as ``(members, dropout_samples, batch, primitives)``;
   :func:`sample_mean` and :func:`sample_variance` reduce over the N passes.
 
@@ -58,6 +58,7 @@ from safenav.primitives import NUM_PRIMITIVES
 from safenav.sim import OBS_DIM
 
 __all__ = [
+    "DEFAULT_DROPOUT_SITES",
     "DROPOUT_SITES",
     "EnsembleConfig",
     "LSTMEnsemble",
@@ -70,6 +71,10 @@ __all__ = [
 ]
 
 DROPOUT_SITES = ("input", "recurrent", "output")
+#: Where the masks sit by default: on the LSTM's output only. The paper does not say; on the diagnosis's tuning
+#: seeds, masks on the input flattened every fixed-state AUROC (masked position 0.87 -> 0.58) and made the aware
+#: agent collide more (results/diagnosis/estimator.md), and the output-only kernel decides about 5x faster.
+DEFAULT_DROPOUT_SITES = ("output",)
 BACKENDS = ("auto", "torch", "compiled")
 # Rows (dropout sample x episode) per chunk of the last-step computation; sized so that
 # one chunk's gate tensor (members x rows x 4 x P x H floats) stays within the L2 cache.
@@ -84,7 +89,7 @@ class EnsembleConfig:
     hidden_size: int = 16
     num_dropout_samples: int = 20
     keep_prob: float = 0.7
-    dropout_sites: tuple[str, ...] = DROPOUT_SITES
+    dropout_sites: tuple[str, ...] = DEFAULT_DROPOUT_SITES
     #: past steps l in o_{t-l:t-1}; the window is l + 1 steps long
     history_length: int = 4
     obs_dim: int = OBS_DIM

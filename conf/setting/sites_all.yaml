@@ -1,5 +1,5 @@
 # @package _global_
-# Dropout sites (H1): masks on the input, the recurrent state and the output (the project's library default).
+# Dropout sites (H1): masks on the input, the recurrent state and the output (the library default is the output only).
 defaults:
   - base
 cell: sites_all
