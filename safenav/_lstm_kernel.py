@@ -3,10 +3,10 @@
 ``LSTMEnsemble.primitive_samples`` in torch spends its time in a dozen element-wise
 passes over the last-step tensor (members x samples x episodes x primitives x
 gates). This kernel computes the same numbers in one loop nest, keeping each
-LSTM cell in registers: measured 5x faster for one decision and 2-3x for 64 at
-once on one thread, and 5-10 % more from skipping zero inputs (the one-hot
-action's) and from sharing one division among a cell's gates. It follows the
-torch code operation for operation, except that tanh and the sigmoid use a
+LSTM cell in registers (about 3x faster than the torch path for one decision and
+5x for 64 at once, on one thread with masks on all three sites); it skips zero
+inputs (the one-hot action's) and shares one division among a cell's gates. It
+follows the torch code operation for operation, except that tanh and the sigmoid use a
 rational approximation (|error| < 3e-7, the float32 one of Eigen) that the
 compiler can vectorise; the tests check it against the torch path to 1e-6. Gradients need the torch path, which training uses.
 

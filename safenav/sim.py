@@ -5,8 +5,9 @@ and a step is a loop over its columns compiled with numba: the single
 environment is this core with ``n_envs = 1`` and the vector environment the same
 core with more columns, so both produce the same trajectories for the same
 seeds. (Numpy on arrays of a few hundred elements spends its time dispatching
-operations, not computing: a compiled loop steps 256 episodes about 20 times
-faster.) The kernels use no fast-math, so every operation is IEEE-754 and its
+operations, not computing: at 256 episodes the compiled loop stepped about 5 times
+as many episodes per second as a numpy step, measured in one session on one
+thread.) The kernels use no fast-math, so every operation is IEEE-754 and its
 result does not depend on the batch size.
 
 Physics of one step (``dt`` seconds), in this order:
@@ -89,7 +90,7 @@ class EnvConfig:
     """Parameters of the pedestrian-avoidance environment.
 
     Defaults are the two-agent test case of gym-collision-avoidance (the paper's
-    simulator; see DESIGN.md) where the paper is silent.
+    simulator) where the paper is silent.
 
     Episode generation (each draw uses the environment's ``np_random``): the robot
     starts at the origin heading for a goal ``goal_distance`` away in a uniformly

@@ -8,7 +8,7 @@ One table, five kinds of entry point:
 - ``env``: the environments' constructors, ``reset(options=...)`` and ``step``;
 - ``library``: the library's config dataclasses and training calls.
 
-The sweep and reproduce cases are grouped by class of input (the classes of issue 18 among them):
+The sweep and reproduce cases are grouped by class of input:
 unknown choices and keys, wrong types and ranges, names and paths that would write outside
 (path safety), plans too large to expand (plan size), inputs that would fail late (early
 checks), stores and URIs named wrongly (misleading errors), and keys nothing reads.

@@ -182,7 +182,7 @@ def _goal_seeker_outcomes(pedestrian: str, dt: float, episodes: int = 500, **kwa
 
 def test_lab_rvo_rules_make_a_goal_seeker_collide_as_in_the_lab_simulator():
     # The lab's simulator (gym-collision-avoidance) on the same 500 crossings: a goal-seeker collides
-    # with its RVO agent in 8.8 % at dt = 0.2 (../shared/DESIGN.md); the ideal ORCA agent never lets it.
+    # with its RVO agent in 8.8 % at dt = 0.2 (measured once with that package); the ideal ORCA agent never lets it.
     assert _goal_seeker_outcomes("rvo", 0.2) == (0.0, 1.0)
     collision, goal = _goal_seeker_outcomes("labrvo", 0.2)
     assert 0.06 <= collision <= 0.14 and goal == 1.0 - collision

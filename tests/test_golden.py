@@ -1,12 +1,11 @@
-"""Same seed, same numbers: small sessions against numbers recorded before the speed work.
+"""Same seed, same numbers: small sessions against recorded numbers.
 
-``tests/data/golden_sessions.json`` was written by :func:`golden_sessions` on the code
-before the training path was restructured for speed (unbind/split instead of slices,
-products with the padding mask instead of torch.where, Adam's foreach update). Those
-changes keep every operation's arithmetic, so the weights and every cycle metric must be
-bit-identical; the output-only decisions now go through a compiled kernel whose logged
-variances differ in the seventh digit (the decisions, and so the weights, do not). A change that alters the float order must regenerate the file and say
-in its commit by how much the numbers moved:
+``tests/data/golden_sessions.json`` holds what :func:`golden_sessions` gives for a few
+small sessions: the weights' digests and every cycle metric, which must be bit-identical,
+except that the output-only decisions go through a compiled kernel whose logged variances
+(:data:`DIAGNOSTICS`) may differ from the recorded ones in the seventh digit; the decisions,
+and so the weights, may not. A change that alters the float order must
+regenerate the file and say in its commit by how much the numbers moved:
 
     python -c "import json, tests.test_golden as g; print(json.dumps(g.golden_sessions(), indent=1, sort_keys=True))"
 """
@@ -45,8 +44,8 @@ def golden_sessions() -> dict:
     return {_key(*case): _session(*case) for case in CASES}
 
 
-#: Logged per-decision diagnostics of the output-only cases: the compiled kernel that now makes
-#: those decisions (a rational tanh, |error| < 3e-7) moved them by at most 2.7e-7 relative.
+#: Logged per-decision diagnostics of the output-only cases: the compiled kernel that makes
+#: those decisions (a rational tanh, |error| < 3e-7) differs from the recorded ones by at most 2.7e-7 relative.
 DIAGNOSTICS = ("uncertainty_sum_var", "spread_var_term", "spread_coll_term", "spread_goal_term")
 
 

@@ -1,5 +1,5 @@
 # @package _global_
-# The diagnosis's base cell (issue: "why the uncertainty does not rise"): the paper's stated
+# The base cell of the diagnosis of why the uncertainty does not rise: the paper's stated
 # settings, in the lab simulator's RVO (pedestrian=labrvo: a unicycle that turns at most pi/6
 # per step and stops to turn) at its training step dt = 0.2 s, with dropout masks on the LSTM
 # output only. Every other cell of conf/setting/ changes one thing of this one.
