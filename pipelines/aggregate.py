@@ -14,7 +14,7 @@ matches, or an experiment whose chosen code version ran at several budgets and n
 - ``collisions.png``: collision rate per scenario and model, with 95 % intervals.
 
 The paper's tables and figures (Table 1, the collision and local-minima figures)
-are built from these in the reproduction issue.
+are written by ``python -m pipelines.reproduce`` (:mod:`pipelines.outputs`).
 """
 
 from __future__ import annotations

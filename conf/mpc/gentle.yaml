@@ -1,5 +1,5 @@
 # lambda_v from -500 instead of the paper's -50000, which swamps the other cost
-# terms (DESIGN.md; measured in the agent issue). Everything else as `paper`.
+# terms (results/README.md, Findings). Everything else as `paper`.
 defaults:
   - paper
   - _self_

@@ -1,5 +1,5 @@
-# Diagnosis, H4: the experience budget of a session (about 10k, 45k, 160k and 640k steps of
-# experience; conf/budget/diag_*.yaml), in the base cell. Tuning seeds 100-104.
+# Diagnosis, H4: the experience budget of a session (8k, 32k, 127k and 412k steps of experience
+# in the base cell, results/diagnosis/budget.md; conf/budget/diag_*.yaml), in the base cell. Tuning seeds 100-104.
 # At the smoke and quick budgets one size runs (enough to test the pipeline).
 experiment: diagnosis
 role: diagnosis

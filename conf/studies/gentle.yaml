@@ -1,6 +1,6 @@
 # Investigation, not a figure of the paper: Table 1 and the collision comparison with
 # lambda_v rising from -500 instead of -50000 (mpc=gentle). The -50000 start swamps
-# the collision and goal terms for most of training (DESIGN.md; README.md, "What we found").
+# the collision and goal terms for most of training (results/README.md, Findings).
 # 8 seeds at the paper budget (about 25 min of two cores beyond table1): enough paired
 # episodes (400) to tell whether training lowers the untrained agent's few collisions
 # (results/gentle/learning.md). The unaware baseline ignores lambda_v, so its sessions

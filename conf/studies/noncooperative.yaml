@@ -2,8 +2,8 @@
 # a pedestrian that never yields (pedestrian=noncooperative) in training and test.
 # A goal-seeking robot never collides with the RVO pedestrian of `table1`, so that
 # training distribution cannot show an aware agent colliding less; this one can.
-# Shorter sessions than the paper's (12 cycles of 128 episodes, as the learning check
-# in the agent issue) and 2 seeds only, to fit a two-core machine.
+# Shorter sessions than the paper's (12 cycles of 128 episodes, long enough to learn:
+# results/noncooperative/learning.md) and 2 seeds only, to fit a two-core machine.
 experiment: paper_noncooperative
 role: investigation
 sweep: ["model=aware,unaware", pedestrian=noncooperative, "+scenario=all", learning=true]
