@@ -17,6 +17,7 @@ import os
 import re
 import tempfile
 from dataclasses import asdict, dataclass, fields
+from functools import cache
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote, urlsplit
@@ -53,9 +54,20 @@ GROUPS = (
 )
 #: What a job of the sweep computes: the navigation pipeline (train, then evaluate) or the 1-D novelty study.
 TASKS = ("navigation", "novelty_1d")
-SCENARIOS = tuple(NOVEL_CONDITIONS)
 #: Scenario names ``behaviour_<policy>``: evaluated against that pedestrian policy, with clean observations.
 BEHAVIOUR_PREFIX = "behaviour_"
+
+
+def _corruption_scenarios() -> tuple[str, ...]:
+    """The scenarios of observation corruptions: every ``conf/scenario/<name>.yaml`` but ``all`` and the behaviour
+    shifts; the library's (:data:`safenav.novelty.NOVEL_CONDITIONS`) first, in its order, then the others by name."""
+    files = {p.stem for p in (CONF_DIR / "scenario").glob("*.yaml")}
+    others = sorted(n for n in files - set(NOVEL_CONDITIONS) if n != "all" and not n.startswith(BEHAVIOUR_PREFIX))
+    return tuple(n for n in NOVEL_CONDITIONS if n in files) + tuple(others)
+
+
+#: What ``+scenario=all`` runs, and Table 1's rows: adding a scenario is adding its file to conf/scenario/.
+SCENARIOS = _corruption_scenarios()
 _ENV_PEDESTRIAN_FIELDS = ("pedestrian", "pedestrian_kwargs")
 _ENSEMBLE_FIXED = ("obs_dim", "num_primitives")  # set by the environment, not configurable
 _MPC_FIELDS = ("lambda_coll", "lambda_goal", "lambda_var_start", "lambda_var_end", "lambda_var_cycles")
@@ -117,6 +129,15 @@ def register_library_defaults() -> None:
 
 if not OmegaConf.has_resolver("project_root"):
     OmegaConf.register_new_resolver("project_root", lambda: str(ROOT))
+
+
+@cache
+def scenario_corruption(name: str) -> ObservationCorruption:
+    """The corruption of scenario ``name`` (one of :data:`SCENARIOS`), as its file composes it."""
+    if name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {name!r}; valid: {list(SCENARIOS)}")
+    cfg = compose_config([f"+scenario={name}"])
+    return ObservationCorruption.from_dict(OmegaConf.to_container(cfg.scenario.corruption))
 
 
 def group_options(group: str) -> list[str]:

@@ -21,10 +21,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from pipelines.paper_results import NOVEL, mean_ci
+from pipelines.config import SCENARIOS
 from pipelines.paper_results import format_mean_ci as _fmt
+from pipelines.paper_results import mean_ci
 
-SCENARIOS = ("train", *NOVEL)
+#: The corruptions a detection job scores (every corruption scenario but the training one).
+NOVEL = tuple(s for s in SCENARIOS if s != "train")
 
 
 def load(plan, tracking_uri: str, experiment: str):

@@ -63,14 +63,25 @@ def format_mean_ci(stats: tuple[float, float, float, int], digits: int = 2) -> s
     return f"{mean:.{digits}f}" + ("" if math.isnan(ci) else f" ± {ci:.{digits}f}")
 
 
+def table_scenarios(runs) -> list[str]:
+    """Table 1's rows: the paper's scenarios, then every other corruption scenario the runs hold (no behaviour
+    shift: those are :mod:`pipelines.behaviour`'s), by name."""
+    from pipelines.config import BEHAVIOUR_PREFIX
+
+    present = {str(s) for s in set(runs["scenario"]) if not str(s).startswith(BEHAVIOUR_PREFIX)}
+    return [*PAPER_TABLE1, *sorted(present - set(PAPER_TABLE1))]
+
+
 def table1(runs):
     import pandas as pd
 
     rows = []
     aware = runs[runs["model"] == "aware"]
-    for scenario, (paper_mean, paper_std) in PAPER_TABLE1.items():
+    for scenario in table_scenarios(runs):
+        paper_mean, paper_std = PAPER_TABLE1.get(scenario, (math.nan, math.nan))
         mean, std, ci, n = mean_ci(aware.loc[aware["scenario"] == scenario, "uncertainty_sum_var"])
-        rows.append({"scenario": scenario, "name": SCENARIO_NAMES[scenario], "ours_mean": mean, "ours_std": std,
+        rows.append({"scenario": scenario, "name": SCENARIO_NAMES.get(scenario, scenario), "ours_mean": mean,
+                     "ours_std": std,
                      "ours_ci95": ci, "seeds": n, "paper_mean": paper_mean, "paper_std": paper_std,
                      "ratio_to_training_ours": math.nan, "ratio_to_training_paper": paper_mean / PAPER_TABLE1["train"][0]})  # fmt: skip
     table = pd.DataFrame(rows)
@@ -83,21 +94,26 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
 
 
+def _paper(r) -> str:
+    return "—" if math.isnan(r.paper_mean) else f"{r.paper_mean:g} ({r.paper_std:g})"
+
+
 def write_table1(table, out: Path, budget: str = "unknown") -> None:
     table.assign(budget=budget).to_csv(out / "table1.csv", index=False)
     lines = ["| | " + " | ".join(table["name"]) + " |", "|---|" + "---|" * len(table)]
     lines.append("| ours: E(Var(P_coll)) mean (std) | " + " | ".join(
         f"{_fmt(r.ours_mean)} ({_fmt(r.ours_std, 2)})" for r in table.itertuples()) + " |")  # fmt: skip
     lines.append("| ours: 95 % CI | " + " | ".join(f"± {_fmt(r.ours_ci95, 2)}" for r in table.itertuples()) + " |")
-    lines.append(
-        "| paper (Table 1) | " + " | ".join(f"{r.paper_mean:g} ({r.paper_std:g})" for r in table.itertuples()) + " |"
-    )
+    lines.append("| paper (Table 1) | " + " | ".join(_paper(r) for r in table.itertuples()) + " |")
     lines.append(
         "| ours / ours training | " + " | ".join(_fmt(r.ratio_to_training_ours) for r in table.itertuples()) + " |"
     )
     lines.append(
         "| paper / paper training | "
-        + " | ".join(f"{r.ratio_to_training_paper:.2f}" for r in table.itertuples())
+        + " | ".join(
+            "—" if math.isnan(r.ratio_to_training_paper) else f"{r.ratio_to_training_paper:.2f}"
+            for r in table.itertuples()
+        )
         + " |"
     )
     seeds = int(table["seeds"].min())
@@ -109,7 +125,7 @@ def write_table1(table, out: Path, budget: str = "unknown") -> None:
     tex = [f"% budget {budget}, {seeds} seeds", "\\begin{tabular}{l" + "c" * len(table) + "}", "\\hline",
            " & " + " & ".join(table["name"]) + " \\\\ \\hline",
            "Ours & " + " & ".join(f"{_fmt(r.ours_mean)} ({_fmt(r.ours_std, 2)})" for r in table.itertuples()) + " \\\\",
-           "Paper & " + " & ".join(f"{r.paper_mean:g} ({r.paper_std:g})" for r in table.itertuples()) + " \\\\ \\hline",
+           "Paper & " + " & ".join(_paper(r).replace("—", "--") for r in table.itertuples()) + " \\\\ \\hline",
            "\\end{tabular}"]  # fmt: skip
     (out / "table1.tex").write_text("\n".join(tex) + "\n")
 
@@ -165,10 +181,12 @@ def claims(runs, table, local_minima=None, novelty_1d=None) -> list[str]:
 
     t = {r.scenario: r for r in table.itertuples()}
     train = t["train"]
-    for s in NOVEL:
+    extra = [s for s in t if s not in PAPER_TABLE1]  # scenarios the paper has not: the same rule, no paper value
+    for s in (*NOVEL, *extra):
         r = t[s]
         ok = None if math.isnan(r.ours_ci95) else (r.ours_mean - r.ours_ci95 > train.ours_mean + train.ours_ci95)
-        row(f"{SCENARIO_NAMES[s]} raises uncertainty over training", f"{r.paper_mean:g} vs 0.363",
+        paper = f"{r.paper_mean:g} vs 0.363" if s in PAPER_TABLE1 else "not in the paper"
+        row(f"{SCENARIO_NAMES.get(s, s)} raises uncertainty over training", paper,
             f"{_fmt(r.ours_mean)} ± {_fmt(r.ours_ci95, 2)} vs {_fmt(train.ours_mean)} ± {_fmt(train.ours_ci95, 2)}",
             min(r.seeds, train.seeds), "its 95 % CI lies wholly above training's", ok)  # fmt: skip
     paper_order = sorted(NOVEL, key=lambda s: PAPER_TABLE1[s][0])

@@ -1,7 +1,7 @@
 """``detect`` (``detection=true``): fixed-state novelty detection on a session's clean evaluation episodes.
 
 The clean episodes (those of the ``train`` scenario) are observed again through each
-corruption of :data:`safenav.novelty.NOVEL_CONDITIONS`, with the same dropout masks for
+corruption scenario (:data:`pipelines.config.SCENARIOS`), with the same dropout masks for
 both passes; the per-step AUROC of the summed variance tells clean from corrupted.
 """
 
@@ -15,11 +15,11 @@ from pipelines.kinds.common import agent, eval_seed, trained_ensemble
 
 
 def keyed(cfg, job) -> dict[str, Any]:
-    from safenav.novelty import NOVEL_CONDITIONS
+    from pipelines.config import SCENARIOS, scenario_corruption
 
     return {"seed": job.seed, "env": job.env, "eval_lambda_var": job.eval_lambda_var,
             "eval_episodes": job.eval_episodes, "layout": job.episode_options,
-            "corruptions": {k: v for k, v in NOVEL_CONDITIONS.items() if k != "train"}}  # fmt: skip
+            "corruptions": {k: scenario_corruption(k) for k in SCENARIOS if k != "train"}}  # fmt: skip
 
 
 def run(spec, out: Path) -> dict[str, Any]:
