@@ -199,6 +199,9 @@ def _key(override: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__)
+        return 0
     from mlflow.exceptions import MlflowException
 
     from pipelines.progress import check_override_syntax

@@ -127,3 +127,12 @@ def test_a_new_job_kind_is_one_module(tmp_path, monkeypatch):
         assert counted["metrics"] == {"count/episodes": 2.0} and counted["tags"]["model"] == "aware"
     finally:
         kinds.registry.cache_clear()
+
+
+@pytest.mark.parametrize("command", ["collect", "resample", "train", "evaluate", "aggregate"])
+def test_every_stage_command_answers_help(command, capsys):
+    from pipelines import aggregate
+
+    code = aggregate.main(["--help"]) if command == "aggregate" else stage.main(command, ["--help"])
+    out = capsys.readouterr()
+    assert code == 0 and f"python -m pipelines.{command}" in out.out and not out.err
