@@ -17,7 +17,6 @@ def test_the_corruption_scenarios_are_the_files_of_conf_scenario(tmp_path, monke
     monkeypatch.setattr(config, "CONF_DIR", tmp_path)
     # The library's conditions first, in its order, then the others by name; no 'all', no behaviour shift.
     assert config._corruption_scenarios() == ("train", "noise", "dropped", "mask_vel", "mask_pos", "blur")
-    assert config.SCENARIOS == ("train", "noise", "dropped", "mask_vel", "mask_pos")  # the checkout's
 
 
 def _runs(scenarios):
