@@ -155,6 +155,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     check_sweep(overrides)
     combos = expand_overrides(overrides)
     from pipelines.kinds import registry
+    from pipelines.kinds import requested as kind_requested
     from pipelines.kinds import spec as kind_spec
 
     by_kind: dict[str, dict[str, JobSpec]] = {name: {} for name in registry()}
@@ -193,9 +194,11 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
         row = {"cell": str(cfg.get("cell", "default")), "budget": size, "model": job.model, "seed": job.seed,
                "scenario": job.scenario if task == "navigation" else None}  # fmt: skip
         specs: dict[str, JobSpec] = {}
+        asked = kind_requested(cfg)
         for name, kind in registry().items():  # upstream kinds first
             row[name] = None
-            if kind.task != task or not kind.wanted(cfg, job) or not set(kind.upstream) <= set(specs):
+            wanted = name in asked or kind.wanted(cfg, job)
+            if kind.task != task or not wanted or not set(kind.upstream) <= set(specs):
                 continue
             spec = kind_spec(name, job, settings["cache"], cfg, specs, resolved, progress=settings["progress"])
             specs[name] = by_kind[name].setdefault(spec.key, spec)

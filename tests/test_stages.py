@@ -136,3 +136,10 @@ def test_every_stage_command_answers_help(command, capsys):
     code = aggregate.main(["--help"]) if command == "aggregate" else stage.main(command, ["--help"])
     out = capsys.readouterr()
     assert code == 0 and f"python -m pipelines.{command}" in out.out and not out.err
+
+
+def test_a_sweep_plans_the_kinds_it_names_and_refuses_unknown_ones(tmp_path, capsys):
+    plan = sweep.plan([*store_args(tmp_path), "+scenario=train", "kinds=[detect]"], prepare=False)
+    assert [s.kind for s in plan.detections] == ["detect"]  # as detection=true would
+    assert sweep.main([*store_args(tmp_path), "kinds=[detekt]"]) == 2
+    assert "unknown job kind(s) ['detekt'] in kinds; valid: ['detect', " in capsys.readouterr().err

@@ -48,7 +48,8 @@ class Kind:
     library: tuple[str, ...] = LIBRARY
     #: kinds whose output it reads, planned for the same combination
     upstream: tuple[str, ...] = ()
-    #: ``(composed config, JobConfig) -> bool``: whether a combination of its task plans it
+    #: ``(composed config, JobConfig) -> bool``: whether a combination of its task plans it (a sweep also plans
+    #: every kind its ``kinds=[...]`` names; :func:`on_request`: only then)
     wanted: Callable[[Any, Any], bool] = _always
     #: one job per training session (its logged config names no scenario), not one per scenario
     per_session: bool = False
@@ -153,6 +154,29 @@ def flag(cfg, key: str) -> bool:
     if not isinstance(value, bool):
         raise ConfigError(f"{key} must be true or false, got {value!r}")
     return value
+
+
+def requested(cfg) -> list[str]:
+    """The kinds the config's ``kinds`` list names; ConfigError for a name that is no kind."""
+    from omegaconf import OmegaConf
+
+    from pipelines.config import ConfigError
+
+    names = cfg.get("kinds") or []
+    names = OmegaConf.to_container(names) if OmegaConf.is_config(names) else names
+    if isinstance(names, str):
+        names = [names]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ConfigError(f"kinds must be a list of job kinds, got {names!r}; valid: {sorted(registry())}")
+    unknown = [n for n in names if n not in registry()]
+    if unknown:
+        raise ConfigError(f"unknown job kind(s) {unknown} in kinds; valid: {sorted(registry())}")
+    return names
+
+
+def on_request(cfg, job) -> bool:
+    """``wanted`` of a kind that a sweep plans only when its ``kinds=[...]`` names it."""
+    return False
 
 
 def spec(name: str, job, cache_dir: Path, cfg=None, upstream: dict[str, Any] | None = None,
