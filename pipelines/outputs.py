@@ -26,6 +26,8 @@ class StudyRun:
     plan: Any  # pipelines.sweep.Plan
     out: Path  # the results folder
     budget: str
+    #: the episode the episode_figures output drew (its rule and seed), for the run record
+    episode: dict[str, Any] | None = None
     _cache: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -159,7 +161,7 @@ def _episode_figures(run: StudyRun, runs: dict[str, StudyRun]) -> Written:
     files = (verified_bytes(spec.cache_dir, "train", spec.key, "ensemble.pt") for spec in (aware, unaware))
     episode = episode_figures.draw(*(load_ensemble(f) for f in files), job.env, job.train.weights(job.eval_lambda_var),
                                    run.folder, f"budget {run.budget}, seed-{first} sessions of {run.name}")  # fmt: skip
-    run._cache["episode"] = episode
+    run.episode = episode
     return {run.name: [run.folder / "regional_uncertainty.png", run.folder / "trajectories.png"]}
 
 

@@ -303,7 +303,7 @@ def reproduce(argv: list[str] | None = None) -> int:
     uri = next(iter(plans.values())).settings["tracking_uri"]
     per_study = ", ".join(f"{name} {n}" for name, n in seeds_of.items())
     files = sorted({str(path.relative_to(args.out)) for paths in written.values() for path in paths})
-    episodes = [r._cache["episode"] | {"study": name} for name, r in runs.items() if "episode" in r._cache]
+    episodes = [r.episode | {"study": name} for name, r in runs.items() if r.episode is not None]
     shown = "".join(f"; the episode of {e['study']}'s figures: {e['rule']}, seed {e['seed']}" for e in episodes)
     record = f"""## How these results were made
 
