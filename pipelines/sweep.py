@@ -499,7 +499,10 @@ models run (model=aware,unaware), as in the paper's comparison. For example:
 Config groups (choose an option with group=option):
 {groups}
 Top-level keys: seed (session seed), study (MLflow experiment), n_jobs (-1: all cores),
-progress (true/false: the progress bars). Any key of the composed config below can be overridden,
+progress (true/false: the progress bars), detection=true (fixed-state detection per session),
+learning=true (untrained and lambda_v = 0 counterparts of the clean and noisy evaluations),
+kinds=[NAME,...] (more job kinds of pipelines/kinds/, by name), keep_cycles=true (keep each
+session's per-stage outputs). Any key of the composed config below can be overridden,
 e.g. env.dt=0.2 model.ensemble.keep_prob=0.8 budget.eval_episodes=100 paths.cache=/tmp/cache.
 
 The composed default config:
