@@ -149,7 +149,7 @@ def _diagnosis(run: StudyRun, runs: dict[str, StudyRun]) -> Written:
 
 
 def _episode_figures(run: StudyRun, runs: dict[str, StudyRun]) -> Written:
-    """Figs. 3-4 from the seed-0 aware and unaware ensembles of the study."""
+    """Figs. 3-4 from the aware and unaware ensembles of the study's first seed."""
     from pipelines import episode_figures
     from pipelines.jobs import verified_bytes
     from safenav.ensemble import load_ensemble
@@ -210,6 +210,7 @@ def write_all(runs: dict[str, StudyRun]) -> Written:
         for run in runs.values():
             for name in run.study.outputs:
                 if OUTPUTS[name].late == late:
+                    run.folder.mkdir(parents=True, exist_ok=True)
                     for study, files in OUTPUTS[name].write(run, runs).items():
                         written.setdefault(study, []).extend(p for p in files if p not in written.get(study, []))
     return written

@@ -153,6 +153,18 @@ def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
     ):  # fmt: skip
         raise ConfigError(f"{path}: compare is {{with: <another study of {', '.join(others)}>, setting: <a "
                           f"conf/setting option>, file: <a file name>}}, got {compare!r}")  # fmt: skip
+    if compare is not None:
+        settings = sorted(p.stem for p in (ROOT / "conf" / "setting").glob("*.yaml"))
+        if compare["setting"] not in settings:
+            raise ConfigError(f"{path}: compare.setting {compare['setting']!r} is no conf/setting option; valid: "
+                              f"{', '.join(settings)}")  # fmt: skip
+        if Path(compare["file"]).name != compare["file"] or not compare["file"].endswith(".md"):
+            raise ConfigError(f"{path}: compare.file must be a file name ending in .md (it goes into the results "
+                              f"folder), got {compare['file']!r}")  # fmt: skip
+        other = yaml.safe_load((folder / f"{compare['with']}.yaml").read_text()) or {}
+        if "table1" not in (other.get("outputs") or []) or "table1" not in outputs:
+            raise ConfigError(f"{path}: compare sets claims side by side: this study and {compare['with']!r} must "
+                              "both list the output table1")  # fmt: skip
     study_folder = data.get("folder", name)
     if not isinstance(study_folder, str) or Path(study_folder).is_absolute() or ".." in Path(study_folder).parts:
         raise ConfigError(f"{path}: folder must be a path inside the results folder (e.g. '.' or 'chosen'), "
@@ -167,7 +179,13 @@ def load_study(name: str, folder: Path = STUDIES_DIR) -> Study:
 
 def study_names(folder: Path = STUDIES_DIR) -> tuple[str, ...]:
     """Every study of ``folder``, the paper's first, then the investigations, then the diagnosis; by name within."""
-    roles = {p.stem: (yaml.safe_load(p.read_text()) or {}).get("role") for p in folder.glob("*.yaml")}
+    roles = {}
+    for path in folder.glob("*.yaml"):
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError):
+            data = None  # load_study names the problem when the run loads it
+        roles[path.stem] = data.get("role") if isinstance(data, dict) else None
     return tuple(sorted(roles, key=lambda n: (ROLES.index(roles[n]) if roles[n] in ROLES else len(ROLES), n)))
 
 
@@ -221,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def reproduce(argv: list[str] | None = None) -> int:
+    from pipelines.kinds import registry
     from pipelines.outputs import StudyRun, write_all
     from pipelines.progress import plan_lines, shell_command
 
@@ -311,7 +330,7 @@ Made by `{resume.strip()}` (`make reproduce` runs it at the paper budget).
 
 - budget: `{args.budget}`; seeds per study: {per_study}; studies (each a file of `conf/studies/`, run by the sweep):
 {chr(10).join("  " + line for line in lines)}
-- code: commit `{commit}`; job code hashes {", ".join(f"{k} `{code_version(k)}`" for k in ("train", "evaluate", "detect"))}
+- code: commit `{commit}`; job code hashes {", ".join(f"{k} `{code_version(k)}`" for k in registry())}
   (of each kind's module of `pipelines/kinds/` and the library modules it runs, part of every cache key: a
   commit with the same hashes computes the same numbers)
 - MLflow store: `{_shown_uri(uri)}`; every row of the `runs.csv` files names its run

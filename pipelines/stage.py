@@ -108,11 +108,12 @@ def run_stage(train, stage: str, cycle: int) -> tuple[Path, dict[str, float]]:
         if store.has(cycle, stage):
             raise ConfigError(f"{stage} of cycle {cycle} is already in the session's store {store.folder}; "
                               f"the next stage to run is {_next(store, train)}")  # fmt: skip
+        if load_result(train) is not None and not store.folder.is_dir():
+            raise ConfigError(f"the session is finished (its cache entry is {train.path}) and its store was removed; "
+                              "run it with keep_cycles=true in a fresh cache to keep every stage's output")  # fmt: skip
         if before[0] >= 0 and not store.has(*before):
-            done = " (the session is finished and its store removed: sweep it with keep_cycles=true to keep it)" if (
-                load_result(train) is not None) else ""  # fmt: skip
             raise ConfigError(f"{stage} of cycle {cycle} reads {before[1]} of cycle {before[0]}, which is not in the "
-                              f"session's store {store.folder}{done}; the next stage to run is "
+                              f"session's store {store.folder}; the next stage to run is "
                               f"{_next(store, train)}")  # fmt: skip
 
     check()  # before the lock file is made: a refused stage writes nothing
@@ -168,6 +169,11 @@ def main(kind: str, argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as err:  # noqa: BLE001 - a stage that fails (diverges, a damaged store) says so in one line
+        where = f" (the session's store: {train.path.parent / f'.{train.key}.cycles'})" if cycle is not None else ""
+        print(f"error: {kind} cycle={cycle} failed: {type(err).__name__}: {err}{where}; nothing of it was kept",
+              file=sys.stderr)  # fmt: skip
+        return 1
     from pipelines.jobs import _jsonable, execute_reporting
     from pipelines.kinds import tags
     from pipelines.tracking import Tracker
@@ -177,7 +183,7 @@ def main(kind: str, argv: list[str] | None = None) -> int:
     tracker = Tracker(str(cfg.tracking.uri), str(cfg.tracking.experiment), artifact_root,
                       lock_dir=Path(str(cfg.paths.cache)))  # fmt: skip
     if cycle is not None:
-        record: dict[str, Any] = {"key": f"{train.key}-{cycle:04d}-{kind}", "kind": kind,
+        record: dict[str, Any] = {"key": f"{train.key}-{cycle:04d}-{kind}", "kind": "stage",
                                   "label": f"{kind} cycle={cycle} of {train.label}", "upstream": [train.key],
                                   "config": _jsonable(train.keyed), "resolved": _jsonable(train.resolved),
                                   "code_version": train.code, "metrics": metrics}  # fmt: skip

@@ -143,3 +143,23 @@ def test_a_sweep_plans_the_kinds_it_names_and_refuses_unknown_ones(tmp_path, cap
     assert [s.kind for s in plan.detections] == ["detect"]  # as detection=true would
     assert sweep.main([*store_args(tmp_path), "kinds=[detekt]"]) == 2
     assert "unknown job kind(s) ['detekt'] in kinds; valid: ['detect', " in capsys.readouterr().err
+
+
+def test_a_finished_session_keeps_no_store_and_refuses_a_stage_of_it(tmp_path, capsys):
+    spec = _train_spec(tmp_path)
+    jobs.execute(spec)
+    assert jobs.load_result(spec) is not None and not CycleStore.of(spec).folder.exists()
+    assert stage.main("collect", ["cycle=0", *_args(tmp_path)]) == 2
+    assert "the session is finished" in capsys.readouterr().err
+    assert not CycleStore.of(spec).folder.exists()
+
+
+def test_a_stage_that_fails_says_so_in_one_line(tmp_path, capsys):
+    args = [*_args(tmp_path), "train.learning_rate=1e4"]
+    for name in ("collect", "resample"):
+        assert stage.main(name, ["cycle=0", *args]) == 0
+    capsys.readouterr()
+    assert stage.main("train", ["cycle=0", *args]) == 1
+    err = capsys.readouterr().err
+    assert "error: train cycle=0 failed: TrainingDiverged: training diverged in cycle 0" in err
+    assert "Traceback" not in err

@@ -1,5 +1,5 @@
-# Every scenario of safenav.novelty.NOVEL_CONDITIONS, expanded by the sweep into one job each;
-# the list is registered by pipelines.config.register_library_defaults.
+# Every corruption scenario (pipelines.config.SCENARIOS: the files of conf/scenario/ but this one and the
+# behaviour shifts), expanded by the sweep into one job each; registered by register_library_defaults.
 defaults:
   - /library/scenario/all@_here_
   - _self_

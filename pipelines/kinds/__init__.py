@@ -59,6 +59,8 @@ class Kind:
     progress: bool = False
     #: the keys of the composed config logged with its runs (None: all)
     logged: tuple[str, ...] | None = None
+    #: called with the spec once the job's cache entry is in place (e.g. to drop what it kept to resume)
+    on_done: Callable[[Any], None] | None = None
     module: str = field(default="", compare=False)
 
 

@@ -15,7 +15,8 @@ from pipelines.kinds.common import evaluate, evaluation_keyed, scenario_tags, wa
 
 
 def keyed(cfg, job) -> dict[str, Any]:
-    return {**evaluation_keyed(cfg, job), "ensemble": job.ensemble}
+    # It reads no training job, so the cost weights reach its key only here.
+    return {**evaluation_keyed(cfg, job), "ensemble": job.ensemble, "weights": job.train.weights(job.eval_lambda_var)}
 
 
 def run(spec, out: Path) -> dict[str, Any]:

@@ -9,11 +9,11 @@ cycle store, ``<cache>/train/.<key>.cycles/<cycle>/<stage>/``, as it finishes:
 - ``train/``: ``state.pt`` (the weights, the optimiser and both random streams) and ``metrics.json``.
 
 A session killed or interrupted mid-way resumes from its last finished stage (a session that
-raises, e.g. diverges, leaves no store), with the same numbers
+diverges leaves no store), with the same numbers
 as one run straight through, and the stage commands (``python -m pipelines.collect
 cycle=K ...``, :mod:`pipelines.stage`) run one stage of one cycle from the previous
 stage's output. When the session is done its weights and per-cycle metrics go into
-the cache entry, and the store is removed unless ``keep_cycles=true``.
+the cache entry; once that entry is in place the store is removed, unless ``keep_cycles=true``.
 """
 
 from __future__ import annotations
@@ -146,6 +146,7 @@ def run(spec, out: Path) -> dict[str, Any]:
     import pandas as pd
 
     from safenav.ensemble import save_ensemble
+    from safenav.training import TrainingDiverged
 
     job = spec.job
     store, session = resume(spec)
@@ -162,9 +163,9 @@ def run(spec, out: Path) -> dict[str, Any]:
             if bar is not None and stage == "train":
                 bar.update(1)
                 bar.set_postfix(collisions=f"{output['collision_rate']:.2f}", goals=f"{output['goal_rate']:.2f}")
-    except Exception:
-        # A session that fails (diverges, say) would fail again from its store: nothing of it is kept. A stopped
-        # one (Ctrl-C, a killed process) keeps its store and resumes from it.
+    except TrainingDiverged:
+        # A diverged session would diverge again from its store: nothing of it is kept. Any other stop (Ctrl-C,
+        # a killed process, a full disk) keeps the store, and the next run resumes from it.
         store.remove()
         raise
     if bar is not None:
@@ -178,9 +179,13 @@ def run(spec, out: Path) -> dict[str, Any]:
     last = session.cycles[-1]
     metrics = {"train/final_collision_rate": last["collision_rate"], "train/final_goal_rate": last["goal_rate"],
                "train/experience_steps": last["experience_steps"]}  # fmt: skip
-    if not spec.resolved.get("keep_cycles", False):
-        store.remove()
     return {"metrics": metrics, "series": series}
+
+
+def done(spec) -> None:
+    """Once the session's entry is in the cache, its store goes (unless ``keep_cycles=true``)."""
+    if not spec.resolved.get("keep_cycles", False):
+        CycleStore.of(spec).remove()
 
 
 def wanted(cfg, job) -> bool:
@@ -188,4 +193,4 @@ def wanted(cfg, job) -> bool:
     return True
 
 
-KIND = Kind("train", "navigation", run, keyed, wanted=wanted, per_session=True, progress=True)
+KIND = Kind("train", "navigation", run, keyed, wanted=wanted, per_session=True, progress=True, on_done=done)
