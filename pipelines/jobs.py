@@ -232,9 +232,6 @@ def execute(spec: JobSpec) -> dict[str, Any]:
                 os.fsync(f.fileno())
             try:
                 os.rename(tmp, spec.path)  # atomic: the folder appears complete or not at all
-                finished = get(spec.kind).on_done
-                if finished is not None:
-                    finished(spec)
             except OSError:
                 # A twin finished first although we held the lock (a file system that ignores
                 # flock, such as some network mounts): keep the verified entry that is there.
@@ -243,6 +240,9 @@ def execute(spec: JobSpec) -> dict[str, Any]:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        finished = get(spec.kind).on_done  # the entry is in place
+        if finished is not None:
+            finished(spec)
     return {**result, "cached": False}
 
 

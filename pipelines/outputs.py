@@ -80,7 +80,6 @@ Written = dict[str, list[Path]]
 
 
 def _runs_csv(run: StudyRun, runs: dict[str, StudyRun]) -> Written:
-    run.folder.mkdir(parents=True, exist_ok=True)
     path = run.folder / "runs.csv"
     run.runs().sort_values(["model", "scenario", "seed"]).to_csv(path, index=False)
     return {run.name: [path]}
@@ -131,7 +130,6 @@ def _diagnosis(run: StudyRun, runs: dict[str, StudyRun]) -> Written:
 
     by, title = run.study.diagnosis["by"], run.study.diagnosis["title"]
     hypothesis = run.name.removeprefix("diagnosis_")
-    run.folder.mkdir(parents=True, exist_ok=True)
     rows = run.diagnosis_rows()
     rows.to_csv(run.folder / f"{hypothesis}_runs.csv", index=False)
     diagnosis.write(diagnosis.summarize(rows, by), by, f"{title} (reproduce budget `{run.budget}`, {run.seeds()} seeds)",
@@ -212,5 +210,5 @@ def write_all(runs: dict[str, StudyRun]) -> Written:
                 if OUTPUTS[name].late == late:
                     run.folder.mkdir(parents=True, exist_ok=True)
                     for study, files in OUTPUTS[name].write(run, runs).items():
-                        written.setdefault(study, []).extend(p for p in files if p not in written.get(study, []))
-    return written
+                        written.setdefault(study, []).extend(files)
+    return {study: list(dict.fromkeys(files)) for study, files in written.items()}  # a shared file once per study

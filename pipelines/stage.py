@@ -59,7 +59,7 @@ def _cycle(args: list[str], kind: str) -> tuple[int | None, list[str]]:
 
 def _plan(kind: str, args: list[str]):
     """The composed config, the session's train spec, the specs to run (whole jobs) and the cycle (or None)."""
-    from pipelines.kinds import spec
+    from pipelines.kinds import check_switches, spec
 
     cycle, overrides = _cycle(args, kind)
     cfg = compose_config(overrides)
@@ -67,6 +67,7 @@ def _plan(kind: str, args: list[str]):
         raise ConfigError("evaluate needs a scenario: add scenario=<name> (train, noise, dropped, mask_vel, mask_pos)")
     if cfg.get("task", "navigation") != "navigation":
         raise ConfigError(f"the stages run navigation sessions; task={cfg.task} runs through the sweep")
+    check_switches(cfg)
     job = build_job(cfg)
     if cycle is not None and cycle >= job.train.num_cycles:
         raise ConfigError(f"cycle {cycle} is past the session's last: it has {job.train.num_cycles} cycles "

@@ -154,7 +154,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
     # same paths (checked below), so the first one's are all of them.
     check_sweep(overrides)
     combos = expand_overrides(overrides)
-    from pipelines.kinds import registry
+    from pipelines.kinds import check_switches, registry
     from pipelines.kinds import requested as kind_requested
     from pipelines.kinds import spec as kind_spec
 
@@ -194,6 +194,7 @@ def plan(overrides: list[str], prepare: bool = True) -> Plan:
         row = {"cell": str(cfg.get("cell", "default")), "budget": size, "model": job.model, "seed": job.seed,
                "scenario": job.scenario if task == "navigation" else None}  # fmt: skip
         specs: dict[str, JobSpec] = {}
+        check_switches(cfg)
         asked = kind_requested(cfg)
         for name, kind in registry().items():  # upstream kinds first
             row[name] = None

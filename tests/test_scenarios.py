@@ -36,11 +36,19 @@ def test_table1_and_the_claims_keep_a_scenario_the_paper_does_not_have():
     assert len(rows) == 1 and "| not in the paper |" in rows[0] and rows[0].endswith("| PASS |")
 
 
-def test_detection_scores_every_corruption_scenario_of_conf(tmp_path):
+def test_detection_scores_every_corruption_scenario_of_conf(tmp_path, monkeypatch):
     from pipelines import kinds
     from pipelines.config import build_job, compose_config
+    from safenav.novelty import ObservationCorruption
 
     cfg = compose_config(["+scenario=train", "detection=true"])
-    keyed = kinds.get("detect").keyed(cfg, build_job(cfg))
+    job = build_job(cfg)
+    keyed = kinds.get("detect").keyed(cfg, job)
     assert list(keyed["corruptions"]) == [s for s in config.SCENARIOS if s != "train"]
     assert keyed["corruptions"]["noise"] == config.scenario_corruption("noise")
+    # A scenario the library does not have, as a file of conf/scenario/ would add it, is scored too.
+    blur = ObservationCorruption(position_noise_std=2.0)
+    real = config.scenario_corruption
+    monkeypatch.setattr(config, "SCENARIOS", (*config.SCENARIOS, "blur"))
+    monkeypatch.setattr(config, "scenario_corruption", lambda name: blur if name == "blur" else real(name))
+    assert kinds.get("detect").keyed(cfg, job)["corruptions"]["blur"] == blur

@@ -80,6 +80,7 @@ def test_a_session_killed_mid_way_resumes_from_its_last_finished_stage(tmp_path,
     ("collect", ["cycle=one"], "cycle must be an integer >= 0, got 'one'"),
     ("collect", ["cycle=0", "cycle=1"], "cycle given 2 times"),
     ("evaluate", ["cycle=0", "+scenario=noise"], "evaluate reads a finished session: leave out cycle"),
+    ("train", ["keep_cycles=maybe"], "keep_cycles must be true or false, got 'maybe'"),
 ])  # fmt: skip
 def test_a_stage_refuses_what_it_cannot_run_before_running_anything(tmp_path, capsys, name, args, message):
     assert stage.main(name, [*args, *_args(tmp_path)]) == 2

@@ -86,7 +86,7 @@ def registry() -> dict[str, Kind]:
     ordered: dict[str, Kind] = {}
     while len(ordered) < len(found):  # upstream kinds first; among those ready, the ones every sweep plans
         ready = sorted((k for k in found.values() if k.name not in ordered and set(k.upstream) <= set(ordered)),
-                       key=lambda k: (k.wanted is not _always and k.name != "train", k.name))  # fmt: skip
+                       key=lambda k: (k.wanted is not _always, k.name))  # fmt: skip
         if not ready:
             raise ValueError(f"the kinds {sorted(set(found) - set(ordered))} read each other in a circle")
         ordered.update((k.name, k) for k in ready)
@@ -146,6 +146,16 @@ def label(spec) -> str:
     if cell != "default":
         parts.append(f"cell={cell}")
     return " ".join(parts)
+
+
+#: The top-level true/false switches of the primary config that decide what a sweep plans and keeps.
+SWITCHES = ("detection", "learning", "keep_cycles")
+
+
+def check_switches(cfg) -> None:
+    """ConfigError unless every switch of :data:`SWITCHES` is true or false (before any job is planned)."""
+    for key in SWITCHES:
+        flag(cfg, key)
 
 
 def flag(cfg, key: str) -> bool:

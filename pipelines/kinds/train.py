@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from pipelines.kinds import Kind, flag
+from pipelines.kinds import Kind
 
 STATE, BATCH, BOOT, METRICS = "state.pt", "batch.npz", "boot.npy", "metrics.json"
 
@@ -188,9 +188,4 @@ def done(spec) -> None:
         CycleStore.of(spec).remove()
 
 
-def wanted(cfg, job) -> bool:
-    flag(cfg, "keep_cycles")  # checked with the plan: a session keeps its store only when asked
-    return True
-
-
-KIND = Kind("train", "navigation", run, keyed, wanted=wanted, per_session=True, progress=True, on_done=done)
+KIND = Kind("train", "navigation", run, keyed, per_session=True, progress=True, on_done=done)
