@@ -21,7 +21,7 @@ with ``session_s``, the parts above, ``decisions_per_s`` and
 ``train_member_steps_per_s`` (training minibatch steps x members per second).
 
     python benchmarks/session_profile.py [--cycles 40] [--episodes 256] [--train-steps 300]
-        [--model aware|unaware] [--sites input,recurrent,output] [--label after]
+        [--model aware|unaware] [--sites input,recurrent,output] [--training-backend compiled|torch] [--label after]
 
 ``--cycles`` runs a shorter session with the same per-cycle sizes (the schedule of
 lambda_v is then compressed to those cycles).
@@ -42,7 +42,7 @@ import torch  # noqa: E402
 
 from safenav import agent as agent_module  # noqa: E402
 from safenav import envs, training  # noqa: E402
-from safenav.ensemble import EnsembleConfig  # noqa: E402
+from safenav.ensemble import TRAINING_BACKENDS, EnsembleConfig  # noqa: E402
 
 PARTS = ("decisions", "env", "train", "experience")
 
@@ -75,7 +75,9 @@ class Clock:
         setattr(owner, name, timed)
 
 
-def profile(cycles: int, episodes: int, train_steps: int, seed: int, aware: bool, sites: tuple[str, ...]) -> dict:
+def profile(
+    cycles: int, episodes: int, train_steps: int, seed: int, aware: bool, sites: tuple[str, ...], backend: str
+) -> dict:
     torch.set_num_threads(1)
     clock = Clock()
     clock.wrap(agent_module.EnsembleAgent, "act", "decisions", count_rows=True)
@@ -104,7 +106,7 @@ def profile(cycles: int, episodes: int, train_steps: int, seed: int, aware: bool
         num_cycles=cycles, episodes_per_cycle=episodes, train_steps_per_cycle=train_steps,
         lambda_var_start=-50000.0 if aware else 0.0, lambda_var_end=lambda_end,
     )  # fmt: skip
-    ensemble_config = EnsembleConfig(dropout_sites=sites)
+    ensemble_config = EnsembleConfig(dropout_sites=sites, training_backend=backend)
     # Compile the numba kernels before the clock starts (their on-disk cache may be cold).
     training.train_session(seed, ensemble_config=ensemble_config,
                            config=training.TrainConfig(num_cycles=1, episodes_per_cycle=2, train_steps_per_cycle=1))  # fmt: skip
@@ -132,6 +134,7 @@ def profile(cycles: int, episodes: int, train_steps: int, seed: int, aware: bool
             "seed": seed,
             "model": "aware" if aware else "unaware",
             "dropout_sites": list(sites),
+            "training_backend": backend,
         },  # fmt: skip
         "machine": _common.machine(),
         "threads": torch.get_num_threads(),
@@ -147,6 +150,8 @@ def main() -> None:
     parser.add_argument("--model", choices=("aware", "unaware"), default="aware")
     parser.add_argument("--sites", default=",".join(EnsembleConfig().dropout_sites),
                         help="dropout sites, comma-separated (default: the project's default)")  # fmt: skip
+    parser.add_argument("--training-backend", choices=TRAINING_BACKENDS, default=EnsembleConfig().training_backend,
+                        help="compiled kernels or the torch code (default: the project's default)")  # fmt: skip
     parser.add_argument("--label", default="after", help="key of this run in the JSON file")
     parser.add_argument("--out", type=Path, default=_common.RESULTS / "session.json")
     args = parser.parse_args()
@@ -154,7 +159,7 @@ def main() -> None:
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     figures = profile(args.cycles, args.episodes, args.train_steps, args.seed, args.model == "aware",
-                      tuple(s for s in args.sites.split(",") if s))  # fmt: skip
+                      tuple(s for s in args.sites.split(",") if s), args.training_backend)  # fmt: skip
     existing = json.loads(args.out.read_text()) if args.out.is_file() else {}
     existing[args.label] = figures
     args.out.parent.mkdir(parents=True, exist_ok=True)

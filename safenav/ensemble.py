@@ -75,6 +75,12 @@ DROPOUT_SITES = ("input", "recurrent", "output")
 #: seeds, masks on the input flattened every fixed-state AUROC (masked position 0.87 -> 0.58) and made the aware
 #: agent collide more (results/diagnosis/estimator.md), and the output-only kernel decides about 5x faster.
 DEFAULT_DROPOUT_SITES = ("output",)
+#: How :meth:`LSTMEnsemble.sequence_logits` trains: ``compiled`` by :mod:`safenav._lstm_train` (torch's
+#: matrix products and compiled step loops, forward and backward), ``torch`` by the torch code and autograd
+#: (the reference the compiled pass is tested against; its sessions are those of
+#: tests/data/golden_sessions.json, bit for bit).
+TRAINING_BACKENDS = ("compiled", "torch")
+#: How :meth:`LSTMEnsemble.primitive_samples` decides (``auto``: compiled when gradients are off).
 BACKENDS = ("auto", "torch", "compiled")
 # Rows (dropout sample x episode) per chunk of the last-step computation; sized so that
 # one chunk's gate tensor (members x rows x 4 x P x H floats) stays within the L2 cache.
@@ -96,6 +102,8 @@ class EnsembleConfig:
     num_primitives: int = NUM_PRIMITIVES
     #: the estimator class, by its name in safenav.estimator.ESTIMATORS
     estimator: str = "lstm_ensemble"
+    #: how training windows are computed (:data:`TRAINING_BACKENDS`)
+    training_backend: str = "compiled"
 
     def __post_init__(self) -> None:
         plain_numbers(self)
@@ -103,6 +111,8 @@ class EnsembleConfig:
         for name in ("num_members", "hidden_size", "num_dropout_samples", "obs_dim", "num_primitives"):
             require_int(name, getattr(self, name), 1)
         require_int("history_length", self.history_length, 0)
+        if self.training_backend not in TRAINING_BACKENDS:
+            raise ValueError(f"unknown training_backend {self.training_backend!r}; valid: {list(TRAINING_BACKENDS)}")
         if not (is_finite_number(self.keep_prob) and 0.0 < self.keep_prob <= 1.0):
             raise ValueError(f"keep_prob must lie in (0, 1] (1 = no dropout), got {self.keep_prob!r}")
         # One site alone may be given as a string ("output"), as a config override gives it.
@@ -235,6 +245,18 @@ class LSTMEnsemble(nn.Module):
         """
         self._check_inputs(inputs, valid)
         masks = self.draw_masks(inputs.shape[1], generator, enabled=dropout)
+        if self.config.training_backend == "compiled" and inputs.dtype == torch.float32:
+            return _CompiledWindows.apply(
+                inputs,
+                valid,
+                masks,
+                self.config.obs_dim,
+                self.weight_ih,
+                self.weight_hh,
+                self.bias,
+                self.head_weight,
+                self.head_bias,
+            )
         h, _ = self._run_history(inputs, valid, masks)
         return self._head(h, masks)
 
@@ -376,6 +398,22 @@ class LSTMEnsemble(nn.Module):
             head.weight.copy_(self.head_weight[member].T)
             head.bias.copy_(self.head_bias[member, 0])
         return lstm, head
+
+
+class _CompiledWindows(torch.autograd.Function):
+    """:meth:`LSTMEnsemble.sequence_logits` through :class:`safenav._lstm_train.WindowPass`: the logits
+    forward, the weights' gradients backward (the windows and masks take none)."""
+
+    @staticmethod
+    def forward(ctx, inputs, valid, masks, n_dense, *weights):
+        from safenav._lstm_train import WindowPass
+
+        ctx.window_pass = WindowPass(weights, inputs, valid, masks, n_dense)
+        return torch.from_numpy(ctx.window_pass.logits)
+
+    @staticmethod
+    def backward(ctx, d_logits):
+        return None, None, None, None, *ctx.window_pass.backward(d_logits)
 
 
 #: :func:`safenav.estimator.save_estimator`: writes any registered estimator, an LSTMEnsemble among them.

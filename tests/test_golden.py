@@ -1,8 +1,9 @@
 """Same seed, same numbers: small sessions against recorded numbers.
 
 ``tests/data/golden_sessions.json`` holds what :func:`golden_sessions` gives for a few
-small sessions: the weights' digests and every cycle metric, which must be bit-identical,
-except that the output-only decisions go through a compiled kernel whose logged variances
+small sessions through the torch code (``EnsembleConfig(training_backend="torch")``, the reference the
+compiled training pass is tested against in tests/test_lstm_train.py): the weights' digests and
+every cycle metric, which must be bit-identical, except that the output-only decisions go through a compiled kernel whose logged variances
 (:data:`DIAGNOSTICS`) may differ from the recorded ones in the seventh digit; the decisions,
 and so the weights, may not. A change that alters the float order must
 regenerate the file and say in its commit by how much the numbers moved:
@@ -35,7 +36,9 @@ def _session(sites: tuple[str, ...], schedule: tuple[float, float]) -> dict:
     torch.set_num_threads(1)
     config = TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=4, batch_size=32,
                          lambda_var_start=schedule[0], lambda_var_end=schedule[1])  # fmt: skip
-    result = train_session(3, ensemble_config=EnsembleConfig(dropout_sites=sites), config=config)
+    result = train_session(
+        3, ensemble_config=EnsembleConfig(dropout_sites=sites, training_backend="torch"), config=config
+    )
     weights = b"".join(p.detach().numpy().tobytes() for p in result.ensemble.parameters())
     return {"weights_sha256": hashlib.sha256(weights).hexdigest(), "cycles": result.cycles}
 
