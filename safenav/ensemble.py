@@ -23,6 +23,10 @@ Layout and conventions:
   ``dropout_sites``: ``input`` (the step's input vector), ``recurrent`` (the
   state fed back into the gates) and ``output`` (the last state before the head);
   by default the output only (:data:`DEFAULT_DROPOUT_SITES`). Masks are scaled by ``1 / keep_prob`` and drawn from a passed-in generator.
+- Decisions without gradients run the compiled kernels of :mod:`safenav._lstm_kernel`;
+  training windows run :mod:`safenav._lstm_train` (torch's matrix products and compiled step
+  loops, forward and backward) unless ``EnsembleConfig.training_backend`` is ``torch``, the
+  autograd reference both are tested against.
 - Samples come out as ``(members, dropout_samples, batch, primitives)``;
   :func:`sample_mean` and :func:`sample_variance` reduce over the N passes.
 

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 #: The library modules every kind runs (its configuration, environment, agent and training loop).
-LIBRARY = ("__init__", "_config", "_lstm_kernel", "agent", "baselines", "ensemble", "envs", "estimator", "ga3c", "mpc",
-           "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
+LIBRARY = ("__init__", "_config", "_lstm_kernel", "_lstm_train", "agent", "baselines", "ensemble", "envs", "estimator",
+           "ga3c", "mpc", "novelty", "orca", "pedestrians", "primitives", "sim", "state", "training")  # fmt: skip
 #: The module of this package that holds the code several kinds' runners share (hashed into each key).
 COMMON = "common"
 
