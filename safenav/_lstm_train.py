@@ -43,26 +43,18 @@ def kernels(hidden: int):
     n_g = 4 * hid
 
     @njit(fastmath=True, error_model="numpy")
-    def cell_forward(t, proj, rec, x, n_dense, w_ih, bias, valid, m_rec, h, c, acts, c_prev, tanh_c, h_in):
-        """Step ``t``: gates = proj[:, t] (the dense inputs' product) + the sparse inputs' rows of w_ih + bias
-        + rec (the state's product); updates h, c (M, B, H) in place where the step is real and writes the
-        next step's masked input state h_in[:, t + 1]."""
-        n_members, n_time, n_batch, n_in = x.shape
-        gates = np.empty(n_g, np.float32)
+    def cell_forward(t, proj, rec, valid, m_rec, h, c, acts, c_prev, tanh_c, h_in):
+        """Step ``t``: gates = proj[:, t] (the inputs' product and the bias) + rec (the state's product);
+        updates h, c (M, B, H) in place where the step is real and writes the next step's masked input
+        state h_in[:, t + 1]."""
+        n_members, n_time, n_batch, _ = proj.shape
         for m in range(n_members):
             for b in range(n_batch):
                 if valid[m, b, t]:
-                    for k in range(n_g):
-                        gates[k] = proj[m, t, b, k] + rec[m, b, k] + bias[m, k]
-                    for d in range(n_dense, n_in):
-                        xd = x[m, t, b, d]
-                        if xd != 0:  # the one-hot action: one row of w_ih
-                            for k in range(n_g):
-                                gates[k] += xd * w_ih[m, d, k]
                     for k in range(3 * hid):
-                        acts[m, t, b, k] = _sig(gates[k])
+                        acts[m, t, b, k] = _sig(proj[m, t, b, k] + rec[m, b, k])
                     for k in range(3 * hid, n_g):
-                        acts[m, t, b, k] = _tanh(gates[k])
+                        acts[m, t, b, k] = _tanh(proj[m, t, b, k] + rec[m, b, k])
                     for j in range(hid):
                         c_prev[m, t, b, j] = c[m, b, j]
                         cj = acts[m, t, b, hid + j] * c[m, b, j] + acts[m, t, b, j] * acts[m, t, b, 3 * hid + j]
@@ -102,11 +94,10 @@ def kernels(hidden: int):
                     dc[m, b, j] = 0
 
     @njit(fastmath=True, error_model="numpy")
-    def cell_backward(t, d_h_in, x, n_dense, valid, m_rec, acts, c_prev, tanh_c, dh, dc, d_gates, g_ih, g_bias):
+    def cell_backward(t, d_h_in, valid, m_rec, acts, c_prev, tanh_c, dh, dc, d_gates):
         """Step ``t`` back: first folds step t + 1's gradient of its input state ``d_h_in`` into dh (where
-        step t + 1 was real; a padded one passed dh through), then writes d_gates[:, t], updates dc and adds
-        the step's part of the bias's and the sparse inputs' gradients (g_bias, g_ih are accumulated)."""
-        n_members, n_time, n_batch, n_in = x.shape
+        step t + 1 was real; a padded one passed dh through), then writes d_gates[:, t] and updates dc."""
+        n_members, n_time, n_batch, _ = acts.shape
         for m in range(n_members):
             for b in range(n_batch):
                 if t + 1 < n_time and valid[m, b, t + 1]:
@@ -128,13 +119,6 @@ def kernels(hidden: int):
                     d_gates[m, t, b, 2 * hid + j] = dh[m, b, j] * tc * o * (1 - o)
                     d_gates[m, t, b, 3 * hid + j] = dcj * i * (1 - g * g)
                     dc[m, b, j] = dcj * f
-                for k in range(n_g):
-                    g_bias[m, k] += d_gates[m, t, b, k]
-                for d in range(n_dense, n_in):
-                    xd = x[m, t, b, d]
-                    if xd != 0:
-                        for k in range(n_g):
-                            g_ih[m, d, k] += xd * d_gates[m, t, b, k]
 
     return cell_forward, head_forward, head_backward, cell_backward
 
@@ -147,7 +131,7 @@ class WindowPass:
     masks or None.
     """
 
-    def __init__(self, weights, x: torch.Tensor, valid: torch.Tensor, masks: dict, n_dense: int) -> None:
+    def __init__(self, weights, x: torch.Tensor, valid: torch.Tensor, masks: dict) -> None:
         w_ih, w_hh, bias, head_w, head_b = (w.detach() for w in weights)
         m, b, t, d = x.shape
         hid = w_hh.shape[1]
@@ -159,15 +143,11 @@ class WindowPass:
         xt = x.transpose(1, 2)  # (M, T, B, D)
         if m_in is not None:
             xt = xt * m_in[:, None]
-        self.x = xt.contiguous()
-        self.n_dense = n_dense
+        self.x = xt.contiguous().reshape(m, t * b, d)
         self.valid = valid.contiguous().numpy()
         self.w_hh, self.head_w = w_hh, head_w.reshape(m, hid).contiguous().numpy()
-        # The dense inputs (the observation) by one product; the sparse rest row by row in the loop.
-        dense = self.x.reshape(m, t * b, d)[:, :, :n_dense]
-        proj = torch.bmm(dense, w_ih[:, :n_dense]).reshape(m, t, b, 4 * hid).numpy()
-        w_ih_np, bias_np = w_ih.contiguous().numpy(), bias.reshape(m, 4 * hid).contiguous().numpy()
-        x_np = self.x.numpy()
+        # Every step's input projection (and the bias) in one product.
+        proj = torch.baddbmm(bias, self.x, w_ih).reshape(m, t, b, 4 * hid).numpy()
         self.acts = np.empty((m, t, b, 4 * hid), np.float32)
         self.c_prev = np.empty((m, t, b, hid), np.float32)
         self.tanh_c = np.empty((m, t, b, hid), np.float32)
@@ -179,8 +159,8 @@ class WindowPass:
         for step in range(t):
             if step:
                 torch.bmm(h_in[:, step], w_hh, out=rec)
-            cell_forward(step, proj, rec.numpy(), x_np, n_dense, w_ih_np, bias_np, self.valid, self.m_rec, h, c,
-                         self.acts, self.c_prev, self.tanh_c, self.h_in)  # fmt: skip
+            cell_forward(step, proj, rec.numpy(), self.valid, self.m_rec, h, c, self.acts, self.c_prev, self.tanh_c,
+                         self.h_in)  # fmt: skip
         self.h_last = np.empty((m, b, hid), np.float32)
         self.logits = np.empty((m, b), np.float32)
         head_forward(h, self.m_out, self.head_w, head_b.reshape(m).contiguous().numpy(), self.h_last, self.logits)
@@ -189,25 +169,23 @@ class WindowPass:
         """The weights' gradients, shaped as the weights, for the logits' gradient ``d_logits (M, B)``."""
         _, _, head_backward, cell_backward = self.kernels
         m, t, b, n_g = self.acts.shape
-        hid, d, n_dense = n_g // 4, self.x.shape[-1], self.n_dense
+        hid = n_g // 4
         g_head_w = np.empty((m, hid), np.float32)
         g_head_b = np.empty(m, np.float32)
         dh = np.empty((m, b, hid), np.float32)
         dc = np.empty((m, b, hid), np.float32)
         head_backward(np.ascontiguousarray(d_logits.numpy(), dtype=np.float32), self.h_last, self.m_out, self.head_w,
                       g_head_w, g_head_b, dh, dc)  # fmt: skip
-        g_ih = torch.zeros(m, d, n_g)
-        g_bias = torch.zeros(m, 1, n_g)
         d_gates = torch.empty(m, t, b, n_g)
         d_h_in = torch.zeros(m, b, hid)
         w_hh_t = self.w_hh.transpose(1, 2)
-        x_np = self.x.numpy()
         for step in range(t - 1, -1, -1):
-            cell_backward(step, d_h_in.numpy(), x_np, n_dense, self.valid, self.m_rec, self.acts, self.c_prev,
-                          self.tanh_c, dh, dc, d_gates.numpy(), g_ih.numpy(), g_bias.numpy()[:, 0])  # fmt: skip
+            cell_backward(step, d_h_in.numpy(), self.valid, self.m_rec, self.acts, self.c_prev, self.tanh_c, dh, dc,
+                          d_gates.numpy())  # fmt: skip
             if step:
                 torch.bmm(d_gates[:, step], w_hh_t, out=d_h_in)
         flat = d_gates.reshape(m, t * b, n_g)
-        g_ih[:, :n_dense] = torch.bmm(self.x.reshape(m, t * b, d)[:, :, :n_dense].transpose(1, 2), flat)
+        g_ih = torch.bmm(self.x.transpose(1, 2), flat)
         g_hh = torch.bmm(torch.from_numpy(self.h_in).reshape(m, t * b, hid).transpose(1, 2), flat)
+        g_bias = flat.sum(1, keepdim=True)
         return g_ih, g_hh, g_bias, torch.from_numpy(g_head_w)[:, :, None], torch.from_numpy(g_head_b)[:, None, None]

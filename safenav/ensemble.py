@@ -250,17 +250,8 @@ class LSTMEnsemble(nn.Module):
         self._check_inputs(inputs, valid)
         masks = self.draw_masks(inputs.shape[1], generator, enabled=dropout)
         if self.config.training_backend == "compiled" and inputs.dtype == torch.float32:
-            return _CompiledWindows.apply(
-                inputs,
-                valid,
-                masks,
-                self.config.obs_dim,
-                self.weight_ih,
-                self.weight_hh,
-                self.bias,
-                self.head_weight,
-                self.head_bias,
-            )
+            weights = (self.weight_ih, self.weight_hh, self.bias, self.head_weight, self.head_bias)
+            return _CompiledWindows.apply(inputs, valid, masks, *weights)
         h, _ = self._run_history(inputs, valid, masks)
         return self._head(h, masks)
 
@@ -409,15 +400,15 @@ class _CompiledWindows(torch.autograd.Function):
     forward, the weights' gradients backward (the windows and masks take none)."""
 
     @staticmethod
-    def forward(ctx, inputs, valid, masks, n_dense, *weights):
+    def forward(ctx, inputs, valid, masks, *weights):
         from safenav._lstm_train import WindowPass
 
-        ctx.window_pass = WindowPass(weights, inputs, valid, masks, n_dense)
+        ctx.window_pass = WindowPass(weights, inputs, valid, masks)
         return torch.from_numpy(ctx.window_pass.logits)
 
     @staticmethod
     def backward(ctx, d_logits):
-        return None, None, None, None, *ctx.window_pass.backward(d_logits)
+        return None, None, None, *ctx.window_pass.backward(d_logits)
 
 
 #: :func:`safenav.estimator.save_estimator`: writes any registered estimator, an LSTMEnsemble among them.

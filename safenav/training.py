@@ -375,8 +375,15 @@ class Session:
         self.ensemble.eval()
         self.generator = torch.Generator().manual_seed(dropout_seed)
         self.rng = np.random.default_rng(data_seed)
-        # foreach: one update for all weight tensors, the same numbers as the per-tensor loop.
-        self.optimizer = torch.optim.Adam(self.ensemble.parameters(), lr=self.config.learning_rate, foreach=True)
+        # The compiled training path takes torch's fused Adam (one kernel per weight tensor: a third of
+        # the multi-tensor update's time at these sizes, the same update to ~1e-7); the torch reference
+        # path keeps the multi-tensor one, whose numbers equal the per-tensor loop's.
+        fused = getattr(self.ensemble.config, "training_backend", "torch") == "compiled"
+        self.optimizer = torch.optim.Adam(
+            self.ensemble.parameters(),
+            lr=self.config.learning_rate,
+            **({"fused": True} if fused else {"foreach": True}),
+        )
         self.experience = ExperienceSet(self.ensemble_config)
         self.agent = EnsembleAgent(
             self.ensemble, self.config.weights(self.config.schedule(0)), self.config.episodes_per_cycle,
