@@ -52,7 +52,7 @@ BUDGET ?= paper
 SEEDS ?=
 
 # reproduce checks its arguments (BUDGET, SEEDS) before it draws docs/episode.png or runs anything.
-reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (hours), results/<budget>/ otherwise
+reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about an hour), results/<budget>/ otherwise
 	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) --demo docs/episode.png
 
 sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 models x 2 seeds x 5 scenarios; minutes)

@@ -18,7 +18,7 @@ its own MLflow experiments (``<experiment>_<budget>``), and ``--seeds`` (the see
 the studies with ``cli_seeds: true``) at the paper budget writes ``results/paper-<N>-seeds/``.
 Every table, claims file and figure states its budget and seed counts.
 
-At ``--budget paper`` this is hours of work on two cores; every finished job is
+At ``--budget paper`` this is about an hour of work on two cores; every finished job is
 cached, so an interrupted run (Ctrl-C) continues where it stopped: it ends with one
 line naming the command that resumes it. It prints its plan first: per study, the
 jobs cached and to compute, and a time estimate. Bad arguments exit 2.

@@ -489,7 +489,7 @@ Options are key=value overrides (budget=quick, not --budget quick). Hydra sweep 
 without --multirun: 'seed=range(20)' (quoted: the parentheses are shell syntax), seed=0,3,5,
 model=aware,unaware, scenario=noise,mask_pos, +scenario=all (the five scenarios).
 
-Defaults: budget={budget} (the paper's training length: hours for a full sweep; budget=quick
+Defaults: budget={budget} (the paper's training length: about a minute a session on one core; budget=quick
 takes minutes, budget=smoke is for tests), model={model}, scenario train, seed 0, MLflow
 experiment '{study}' (study=NAME names another). With +scenario=all and no model=..., both
 models run (model=aware,unaware), as in the paper's comparison. For example:

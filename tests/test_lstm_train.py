@@ -1,5 +1,7 @@
 """The compiled training pass (safenav._lstm_train) against torch autograd: logits and every weight's gradient."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -99,6 +101,15 @@ def test_compiled_session_stays_near_the_torch_one():
         torch.testing.assert_close(p, q, atol=1e-4, rtol=0)
     for a, b in zip(runs["compiled"].cycles, runs["torch"].cycles, strict=True):
         assert a["loss"] == pytest.approx(b["loss"], abs=1e-4)
+
+
+def test_compiled_session_is_deterministic():
+    """Same seed, same numbers on the compiled path too: two sessions give the same weights bit for bit."""
+    config = TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=10, batch_size=32)
+    a, b = (train_session(5, config=config) for _ in range(2))
+    for p, q in zip(a.ensemble.parameters(), b.ensemble.parameters(), strict=True):
+        assert torch.equal(p, q)
+    assert json.dumps(a.cycles) == json.dumps(b.cycles)  # NaN (no goal reached) compares equal as text
 
 
 def test_bad_backend():
