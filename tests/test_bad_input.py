@@ -261,7 +261,9 @@ CASES = [
          r"reset options start the robot \(at \[0\.0, 0\.0\], radius 0\.5\) on the pedestrian \(at \[0\.3, 0\.0\], radius 0\.5\): the centres are 0\.3 m apart", "start-overlapping"),
     case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_radius": 50.0}),
          r"reset options start the robot \(at \[0\.0, 0\.0\], radius 50\) on the pedestrian", "radius-overlapping"),
-    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_position": (1.0, 1.0), "robot_goal": (1.1, 1.0)}),
+    # The pedestrian is placed away from the robot: drawn at random it sometimes overlaps it, and that check comes first.
+    case("env", lambda: PedestrianAvoidanceEnv().reset(options={"robot_position": (1.0, 1.0), "robot_goal": (1.1, 1.0),
+                                                                "pedestrian_position": (-3.0, -3.0)}),
          r"reset options start the robot at \[1\.0, 1\.0\], 0\.1 m from its goal \[1\.1, 1\.0\], within goal_tolerance=0\.2 m", "start-at-the-goal"),
     case("env", lambda: PedestrianAvoidanceVectorEnv(2).reset(options={"robot_goal": [[5.0, 0.0], [0.0, 0.1]]}),
          r"reset options start the robot at \[0\.0, 0\.0\], 0\.1 m from its goal \[0\.0, 0\.1\]", "vector-start-at-the-goal"),
