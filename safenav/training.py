@@ -378,7 +378,7 @@ class Session:
         # The compiled training path takes torch's fused Adam (one kernel per weight tensor: a third of
         # the multi-tensor update's time at these sizes, the same update to ~1e-7); the torch reference
         # path keeps the multi-tensor one, whose numbers equal the per-tensor loop's.
-        fused = getattr(self.ensemble.config, "training_backend", "torch") == "compiled"
+        fused = self.ensemble_config.training_backend == "compiled"
         self.optimizer = torch.optim.Adam(
             self.ensemble.parameters(),
             lr=self.config.learning_rate,

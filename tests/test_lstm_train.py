@@ -34,6 +34,8 @@ def logits_and_grads(cfg: EnsembleConfig, x, valid, backend: str, mask_seed: int
     )
     labels = torch.from_numpy((np.random.default_rng(2).random(x.shape[:2]) < 0.3).astype(np.float32))
     logits = ens.sequence_logits(x, valid, generator=torch.Generator().manual_seed(mask_seed))
+    # The path under test really ran (a silent fall-back to the torch code would make every comparison pass).
+    assert (type(logits.grad_fn).__name__ == "_CompiledWindowsBackward") == (backend == "compiled")
     # Weights per window make the logits' gradient differ from window to window.
     loss = torch.nn.functional.binary_cross_entropy_with_logits(
         logits, labels, pos_weight=torch.full((cfg.num_members, 1), 3.0)
