@@ -46,11 +46,19 @@ mask_pos at share 1 (:data:`safenav.env.novelty.NOVEL_CONDITIONS`). ``share`` is
 per-step probability that a level's corruption applies (drawn independently per step);
 it lives here, not in :class:`~safenav.env.novelty.ObservationCorruption`, so the
 on-policy conditions and their cache keys stay as they are.
+
+:data:`SHIFTS` go beyond the training environment instead of corrupting its observations:
+the pedestrian's speed and radius, a turn or a speed change from :data:`CHANGE_AT` on
+(:class:`ShiftedPedestrian`), a start nearer head-on than the training's crossing angles,
+and the other pedestrian behaviours. Their states are other states, driven in the shifted
+environment; :func:`shift_rows` scores them against the clean ones.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -59,12 +67,17 @@ from scipy.stats import spearmanr
 from safenav.agent.estimator import Estimator, sample_mean_and_variance
 from safenav.detection import _CHUNK, _positions, auroc, corrupt_episodes, history_chunks
 from safenav.env.novelty import ObservationCorruption
+from safenav.env.pedestrians import PedestrianPolicy
+from safenav.env.sim import EnvConfig
 
 __all__ = [
     "BATTERY",
     "DETECTORS",
     "PAPER_LEVELS",
+    "SHIFTS",
     "Level",
+    "Shift",
+    "ShiftedPedestrian",
     "BatteryResult",
     "Calibration",
     "KNNDetector",
@@ -79,6 +92,7 @@ __all__ = [
     "monotonicity",
     "roc_curve",
     "run_battery",
+    "shift_rows",
     "step_scores",
 ]
 
@@ -135,6 +149,108 @@ PAPER_LEVELS = {
     "mask_vel_fast": "share=1",
     "mask_pos": "share=1",
     "mask_pos_far": "share=1",
+}
+
+
+# -- shifts beyond the training ranges ---------------------------------------------------------------------
+class ShiftedPedestrian(PedestrianPolicy):
+    """``base``'s velocities, turned by ``turn`` rad (counter-clockwise) and scaled by ``speed_factor``, from
+    step ``after`` of each episode on: a pedestrian that changes course or pace mid-episode."""
+
+    name = "shifted"
+
+    def __init__(self, base: PedestrianPolicy, turn: float = 0.0, speed_factor: float = 1.0, after: int = 0) -> None:
+        if not isinstance(base, PedestrianPolicy):
+            raise ValueError(f"base must be a PedestrianPolicy, got {base!r}")
+        if not (isinstance(speed_factor, int | float) and speed_factor > 0) or not isinstance(after, int) or after < 0:
+            raise ValueError(f"speed_factor must be > 0 and after an integer >= 0, got {speed_factor!r}, {after!r}")
+        self.base, self.turn, self.speed_factor, self.after = base, float(turn), float(speed_factor), after
+
+    def check_crowd(self, num_pedestrians: int) -> None:
+        self.base.check_crowd(num_pedestrians)
+
+    def velocities(self, state, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        vx, vy = (np.asarray(v, dtype=np.float64) for v in self.base.velocities(state, dt))
+        on = state.steps >= self.after  # (n_envs,), broadcast over a crowd's rows
+        c, s = np.cos(self.turn) * self.speed_factor, np.sin(self.turn) * self.speed_factor
+        return np.where(on, c * vx - s * vy, vx), np.where(on, s * vx + c * vy, vy)
+
+    def __repr__(self) -> str:
+        return f"ShiftedPedestrian({self.base!r}, turn={self.turn:g}, speed_factor={self.speed_factor:g}, after={self.after})"
+
+
+#: When a mid-episode change of course or pace begins (s after the episode's start): before the pedestrian
+#: reaches the crossing in most episodes (it gets there after 1.2-5.6 s at 1 m/s).
+CHANGE_AT = 1.0
+
+SHIFT_VALUES = ("held", "beyond")
+
+
+@dataclass(frozen=True)
+class Shift:
+    """One level of a shift of the environment: fields of :class:`~safenav.env.sim.EnvConfig` replaced, and
+    optionally a pedestrian that turns by ``turn_deg`` or changes its speed by ``speed_factor`` from
+    :data:`CHANGE_AT` on. ``values`` says whether the training episodes hold such situations."""
+
+    name: str
+    env: tuple[tuple[str, Any], ...] = ()
+    turn_deg: float = 0.0
+    speed_factor: float = 1.0
+    values: str = "beyond"
+
+    def __post_init__(self) -> None:
+        if self.values not in SHIFT_VALUES:
+            raise ValueError(f"unknown values {self.values!r}; valid: {list(SHIFT_VALUES)}")
+        names = set(EnvConfig.__dataclass_fields__)
+        bad = [k for k, _ in self.env if k not in names]
+        if bad:
+            raise ValueError(f"unknown environment field(s) {bad}; valid: {sorted(names)}")
+
+    @property
+    def changes_mid_episode(self) -> bool:
+        return self.turn_deg != 0.0 or self.speed_factor != 1.0
+
+    def first_step(self, dt: float) -> int:
+        """The first step whose state the shift can have changed: the change's, or 0."""
+        return int(round(CHANGE_AT / dt)) if self.changes_mid_episode else 0
+
+    def apply(self, env: EnvConfig) -> EnvConfig:
+        """``env`` with this shift: its fields replaced, its pedestrian wrapped when it changes mid-episode."""
+        changes = dict(self.env)
+        if "pedestrian" in changes:  # another behaviour: the base pedestrian's arguments are not its
+            changes.setdefault("pedestrian_kwargs", {})
+        shifted = replace(env, **changes)
+        if not self.changes_mid_episode:
+            return shifted
+        if shifted.num_pedestrians != 1:
+            raise ValueError(f"a mid-episode change applies to one pedestrian, got {shifted.num_pedestrians}")
+        pedestrian = ShiftedPedestrian(
+            shifted.policy, math.radians(self.turn_deg), self.speed_factor, self.first_step(shifted.dt)
+        )
+        return replace(shifted, pedestrian=pedestrian, pedestrian_kwargs={})
+
+
+def _field_shift(field_name: str, values: tuple[float, ...], unit: str) -> tuple[Shift, ...]:
+    return tuple(Shift(f"{field_name.split('_')[1]}={v:g}{unit}", ((field_name, v),)) for v in values)
+
+
+def _angles(low_deg: float, high_deg: float) -> Shift:
+    return Shift(
+        f"angle={low_deg:g}-{high_deg:g}deg", (("crossing_angle", (math.radians(low_deg), math.radians(high_deg))),)
+    )
+
+
+#: Shifts of the pedestrian's physics, behaviour and start, each from mildest to most severe. The training
+#: environment (:class:`~safenav.env.sim.EnvConfig` defaults) has a pedestrian of radius 0.5 m at 1 m/s that
+#: keeps its course, crossing the robot's path at 45-135 degrees; every level lies outside that.
+SHIFTS: dict[str, tuple[Shift, ...]] = {
+    "ped_speed": _field_shift("pedestrian_speed", (1.25, 1.5, 2.0, 3.0), "m/s"),
+    "ped_radius": _field_shift("pedestrian_radius", (0.65, 0.8, 1.0, 1.5), "m"),
+    "turn": tuple(Shift(f"turn={d:g}deg", turn_deg=d) for d in (30.0, 60.0, 90.0, 135.0)),
+    "speed_change": tuple(Shift(f"x{f:g}", speed_factor=f) for f in (1.5, 2.0, 3.0)),
+    "head_on": (_angles(135, 150), _angles(150, 165), _angles(165, 180)),
+    # categorical: the paper's other pedestrian behaviours (GA3C-CADRL needs its converted weights)
+    "behaviour": tuple(Shift(n, (("pedestrian", n),)) for n in ("noncooperative", "static", "ga3c")),
 }
 
 
@@ -469,3 +585,67 @@ def run_battery(
             novel[condition, level.name] = step_scores(ensemble, corrupted, actions, episode, seed)
             novel_knn[condition, level.name] = detector.scores(history_windows(corrupted, episode, hist), knn_ks)
     return BatteryResult(clean, clean_knn, novel, novel_knn, labels, battery)
+
+
+def shift_rows(
+    ensemble: Estimator,
+    condition: str,
+    index: int,
+    shift: Shift,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    episode: np.ndarray,
+    labels: np.ndarray,
+    dt: float,
+    clean: BatteryResult,
+    reference_obs: np.ndarray,
+    reference_episode: np.ndarray,
+    seed: int,
+    knn_ks: tuple[int, ...] = (1, 5, 20),
+) -> list[dict]:
+    """The rows of :meth:`BatteryResult.metrics` for one shift level, from the steps of episodes driven in the
+    shifted environment (``obs``, ``actions``, ``episode``, ``labels`` as in :func:`run_battery`).
+
+    The positives are the shifted episodes' steps from :meth:`Shift.first_step` on (before a mid-episode change
+    the states are the training environment's), the negatives ``clean``'s steps: other states, so the AUROC
+    measures how far the shifted situations lie from the clean ones, not a corruption of the same states.
+    Calibration is of P_coll against the shifted steps' own training label. No rows when no step is left.
+    """
+    labels = np.asarray(labels, dtype=np.float64)
+    keep = _positions(np.asarray(episode)) >= shift.first_step(dt)
+    if not keep.any():
+        return []
+    hist = ensemble.config.history_length
+    scores = step_scores(ensemble, obs, actions, episode, seed)
+    windows = history_windows(obs, episode, hist)[keep]
+    knn = KNNDetector(history_windows(reference_obs, reference_episode, hist)).scores(windows, knn_ks)
+    scores = StepScores(**{name: getattr(scores, name)[keep] for name in StepScores.__dataclass_fields__})
+    key = (condition, shift.name)
+    one = BatteryResult(clean.clean, clean.clean_knn, {key: scores}, {key: knn}, labels[keep], {condition: ()})
+    rows = []
+    for detector in one.detectors():
+        novel, negatives = one.detector_scores(key, detector)
+        rows.append(
+            {
+                "condition": condition,
+                "level": shift.name,
+                "level_index": index,
+                "detector": detector,
+                "auroc": auroc(novel, negatives),
+                "aupr": average_precision(novel, negatives),
+                "fpr95": fpr_at_tpr(novel, negatives),
+                "ratio": float(novel.mean() / negatives.mean()) if negatives.mean() > 0 else float("nan"),
+            }
+        )
+    spread_clean = clean.clean.var_spread.mean()
+    rows.append(
+        {
+            "condition": condition,
+            "level": shift.name,
+            "level_index": index,
+            "detector": "var_spread",
+            "ratio": float(scores.var_spread.mean() / spread_clean) if spread_clean > 0 else float("nan"),
+        }
+    )
+    rows.append(_calibration_row(condition, shift.name, index, calibration(scores.prob_taken, labels[keep])))
+    return rows

@@ -1,5 +1,7 @@
 """The graded novelty battery: its levels, metrics, the kNN detector, calibration and monotonicity."""
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -13,6 +15,8 @@ from safenav.battery import (
     BATTERY,
     KNNDetector,
     Level,
+    Shift,
+    ShiftedPedestrian,
     average_precision,
     calibration,
     corrupt_level,
@@ -206,6 +210,43 @@ def test_the_writer_summarises_seeds_and_levels(tmp_path):
                         "ece": 0.2,
                     }
                 )
+            collides = 0.1 if model == "aware" else 0.3
+            rows.append(
+                {
+                    **base,
+                    "condition": "clean",
+                    "level": "clean",
+                    "level_index": -1,
+                    "detector": "on_policy",
+                    "collision": collides,
+                    "goal": 0.8,
+                    "ratio": 1.0,
+                }
+            )
+            for index, level in enumerate(("speed=1.25m/s", "speed=1.5m/s", "speed=2m/s")):
+                rows.append(
+                    {
+                        **base,
+                        "condition": "ped_speed",
+                        "level": level,
+                        "level_index": index,
+                        "detector": "var",
+                        "auroc": 0.6 + 0.1 * index,
+                        "ratio": 1.1 + index,
+                    }
+                )
+                rows.append(
+                    {
+                        **base,
+                        "condition": "ped_speed",
+                        "level": level,
+                        "level_index": index,
+                        "detector": "on_policy",
+                        "collision": collides + 0.1 * index + 0.01 * seed,
+                        "goal": 0.5,
+                        "ratio": 1.2,
+                    }
+                )
             roc += [
                 {**base, "condition": "mask_pos", "level": "share=1", "detector": "var", "fpr": x, "tpr": x}
                 for x in (0.0, 1.0)
@@ -228,7 +269,117 @@ def test_the_writer_summarises_seeds_and_levels(tmp_path):
     top = summary[(summary["model"] == "aware") & (summary["detector"] == "var") & (summary["level"] == "share=1")]
     assert top["auroc"].iloc[0] == pytest.approx(0.81) and top["seeds"].iloc[0] == 3
     assert top["values"].iloc[0] == "impossible"
+    shifted = summary[(summary["condition"] == "ped_speed") & (summary["detector"] == "var")]
+    assert set(shifted["values"]) == {"beyond"} and len(shifted) == 6
+    # On policy: aware - unaware per seed is -0.2 at every level and seed.
+    paired = pd.read_csv(tmp_path / "battery_on_policy.csv")
+    assert list(paired["condition"]) == ["clean", "ped_speed", "ped_speed", "ped_speed"]
+    assert paired["collision_diff"].to_numpy() == pytest.approx(-0.2) and (paired["seeds"] == 3).all()
+    assert paired["goal_diff"].to_numpy() == pytest.approx(0.0)
+    assert {f.name for f in files} >= {"battery_shifts.png", "battery_on_policy.png", "battery_severity.png"}
+    text = (tmp_path / "battery.md").read_text()
+    assert "on policy, aware against unaware (paired by seed)" in text and "| ped_speed | speed=2m/s |" in text
     mono = pd.read_csv(tmp_path / "battery_monotonicity.csv")
     assert np.allclose(mono["rho"], 1.0)  # every seed's AUROC and ratio rise with the level
     text = (tmp_path / "battery.md").read_text()
     assert text.startswith("# a title") and "| mask_pos | share=1 | impossible | 0.81 ± 0.01 |" in text
+
+
+def test_every_shift_lies_outside_the_training_environment():
+    from safenav.battery import SHIFTS
+
+    train = EnvConfig()
+    assert set(SHIFTS) == {"ped_speed", "ped_radius", "turn", "speed_change", "head_on", "behaviour"}
+    for condition, levels in SHIFTS.items():
+        assert len(levels) >= 3 and len({lv.name for lv in levels}) == len(levels), condition
+        for shift in levels:
+            env = shift.apply(train)
+            if shift.changes_mid_episode:
+                assert isinstance(env.policy, ShiftedPedestrian) and shift.first_step(train.dt) == 10
+            elif condition != "behaviour" or dict(shift.env)["pedestrian"] != "ga3c":
+                assert env != train and shift.first_step(train.dt) == 0
+    speeds = [dict(s.env)["pedestrian_speed"] for s in SHIFTS["ped_speed"]]
+    assert speeds == sorted(speeds) and min(speeds) > train.pedestrian_speed
+    low, high = train.crossing_angle
+    assert all(dict(s.env)["crossing_angle"][0] >= high for s in SHIFTS["head_on"])
+    with pytest.raises(ValueError, match="unknown environment field"):
+        Shift("bad", (("pedestrian_sped", 2.0),))
+    with pytest.raises(ValueError, match="unknown values"):
+        Shift("bad", values="novel")
+
+
+def test_a_shifted_pedestrian_turns_and_speeds_up_from_its_step():
+    from safenav.env.environment import PedestrianAvoidanceVectorEnv
+    from safenav.env.pedestrians import NonCooperativePedestrian
+
+    env = PedestrianAvoidanceVectorEnv(3)
+    env.reset(seed=0)
+    state = env.sim.state
+    base = NonCooperativePedestrian()
+    shifted = ShiftedPedestrian(base, math.pi / 2, 2.0, after=1)
+    state.steps[:] = [0, 1, 5]
+    bx, by = base.velocities(state, 0.1)
+    sx, sy = shifted.velocities(state, 0.1)
+    np.testing.assert_allclose([sx[0], sy[0]], [bx[0], by[0]])  # before its step: the base pedestrian
+    np.testing.assert_allclose(sx[1:], -2 * by[1:])  # turned 90 degrees counter-clockwise, twice as fast
+    np.testing.assert_allclose(sy[1:], 2 * bx[1:])
+    with pytest.raises(ValueError, match="speed_factor must be > 0"):
+        ShiftedPedestrian(base, 0.0, 0.0)
+
+
+def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
+    from safenav.battery import SHIFTS, shift_rows
+
+    ensemble, batch = episodes
+    labels = np.zeros(len(batch.episode))
+    labels[::5] = 1.0
+    clean = run_battery(
+        ensemble, batch.obs, batch.actions, batch.episode, labels, batch.obs, batch.episode, 3, {"none": ()}, (1,)
+    )
+    agent = EnsembleAgent(ensemble, CostWeights(200.0), 6, generator=torch.Generator().manual_seed(1), dropout=False)
+    for shift in (SHIFTS["ped_radius"][-1], SHIFTS["turn"][-1]):
+        env = shift.apply(EnvConfig())
+        shifted = rollout(agent, env, 6, seed=5)
+        rows = shift_rows(
+            ensemble,
+            "x",
+            0,
+            shift,
+            shifted.obs,
+            shifted.actions,
+            shifted.episode,
+            np.zeros(len(shifted.episode)),
+            env.dt,
+            clean,
+            batch.obs,
+            batch.episode,
+            3,
+            (1,),
+        )
+        by = {r["detector"]: r for r in rows}
+        assert set(by) == {"var", "var_ensemble", "var_dropout", "knn_k1", "var_spread", "calibration"}
+        assert all(0.0 <= by[d]["auroc"] <= 1.0 for d in ("var", "knn_k1"))
+        if shift.name.startswith("radius"):  # the radius is part of the observation: every window is far
+            assert by["knn_k1"]["auroc"] == 1.0
+    # A mid-episode change that comes after every episode ended leaves no step to score.
+    late = Shift("late", turn_deg=10.0)  # from step 10 at dt 0.1
+    short = np.zeros(3, dtype=np.int64)
+    assert (
+        shift_rows(
+            ensemble,
+            "x",
+            0,
+            late,
+            batch.obs[:3],
+            batch.actions[:3],
+            short,
+            np.zeros(3),
+            0.1,
+            clean,
+            batch.obs,
+            batch.episode,
+            3,
+            (1,),
+        )
+        == []
+    )

@@ -10,8 +10,15 @@ same agent from the seed :func:`reference_seed`. Its metrics (AUROC, AUPR, FPR95
 mean score over clean; the calibration of P_coll against the session's training label)
 go to MLflow as ``battery/<condition>/L<level index>/<detector>/<metric>``
 (``battery/clean/calibration/*`` in distribution); ``battery.csv`` holds the same rows with
-the levels' names, ``roc.csv`` the ROC curves at :data:`safenav.battery.PAPER_LEVELS` on a
-grid of false-positive rates, and ``reliability.csv`` the reliability diagrams' bins.
+the levels' names. Each level of :data:`safenav.battery.SHIFTS` has its own episodes, driven by the same
+agent in the shifted environment from the evaluation seed (so the two models' jobs meet the same
+situations): the same detectors score their steps against the clean ones
+(:func:`safenav.battery.shift_rows`). An ``on_policy`` row of each shift level, of the clean episodes and
+of each corruption level that applies at every step (``share`` 1; driven with that corruption) holds the collision, goal and
+timeout rates, the mean summed variance at the decisions over the clean episodes' (``ratio``) and the
+spread of the variance term likewise (``spread_ratio``). ``roc.csv`` holds the ROC curves at
+:data:`safenav.battery.PAPER_LEVELS` on a grid of false-positive rates, and ``reliability.csv`` the
+reliability diagrams' bins.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.kinds import LIBRARY, Kind
-from pipelines.kinds.common import clean_episodes, eval_seed, trained_ensemble
+from pipelines.kinds.common import agent, clean_episodes, eval_seed, trained_ensemble
 
 #: Reference (kNN fit) episodes per evaluation episode.
 REFERENCE_FACTOR = 2
@@ -38,6 +45,40 @@ def reference_seed(job) -> int:
     """The seed of the kNN detector's reference episodes: no session's evaluation episodes (1,000,000 + seed
     + index) reach it."""
     return 2_000_000 + job.seed
+
+
+#: The on-policy columns of a ``detector == "on_policy"`` row (besides ``ratio``, the mean summed variance
+#: at the decisions over the clean episodes'): rates over the level's episodes.
+ON_POLICY = ("collision", "goal", "timeout")
+
+
+def _on_policy_row(condition: str, level: str, index: int, batch, clean) -> dict[str, Any]:
+    """How the agent drove in ``batch`` (the clean episodes' row has ``condition`` clean): its outcome rates,
+    and its mean summed variance at the decisions and the mean spread of its variance term over ``clean``'s."""
+    timeout = ~(batch.collision | batch.goal)
+    var, spread = batch.var_sum.mean(), batch.term_spread[:, 0].mean()
+    clean_var, clean_spread = clean.var_sum.mean(), clean.term_spread[:, 0].mean()
+    return {
+        "condition": condition,
+        "level": level,
+        "level_index": index,
+        "detector": "on_policy",
+        "collision": float(batch.collision.mean()),
+        "goal": float(batch.goal.mean()),
+        "timeout": float(timeout.mean()),
+        "ratio": float(var / clean_var) if clean_var > 0 else float("nan"),
+        "spread_ratio": float(spread / clean_spread) if clean_spread > 0 else float("nan"),
+    }
+
+
+def shift_available(shift) -> bool:
+    """False for the GA3C-CADRL behaviour when its converted weights are missing (``make ga3c`` converts them;
+    ``make reproduce`` does so first), which the job then leaves out and counts in ``battery/shifts_skipped``."""
+    if dict(shift.env).get("pedestrian") != "ga3c":
+        return True
+    from safenav.env.ga3c import weights_path  # deferred: the kind's library code
+
+    return weights_path().is_file()
 
 
 def key_inputs(cfg, job) -> dict[str, Any]:
@@ -56,8 +97,8 @@ def key_inputs(cfg, job) -> dict[str, Any]:
 
 def run(spec, out: Path) -> dict[str, Any]:
     # deferred: this kind's own library code, loaded when it runs (planning imports every kind)
-    from safenav.battery import PAPER_LEVELS, calibration, roc_curve, run_battery
-    from safenav.training import ExperienceSet
+    from safenav.battery import BATTERY, PAPER_LEVELS, SHIFTS, calibration, roc_curve, run_battery, shift_rows
+    from safenav.training import ExperienceSet, rollout
 
     job = spec.job
     ensemble = trained_ensemble(spec)
@@ -78,7 +119,53 @@ def run(spec, out: Path) -> dict[str, Any]:
         seed,
         knn_ks=KNN_KS,
     )
-    rows = result.metrics()
+    rows = result.metrics() + [_on_policy_row("clean", "clean", -1, batch, batch)]
+    for condition, levels in BATTERY.items():  # on policy: the levels that corrupt every step
+        for index, level in enumerate(levels):
+            if level.share == 1.0:
+                driven = rollout(
+                    agent(ensemble, job, job.eval_lambda_var, job.eval_episodes),
+                    job.env,
+                    job.eval_episodes,
+                    seed=seed,
+                    corruption=level.corruption,
+                    options=job.reset_options(),
+                )
+                rows.append(_on_policy_row(condition, level.name, index, driven, batch))
+    skipped = []
+    for condition, levels in SHIFTS.items():
+        for index, shift in enumerate(levels):
+            if not shift_available(shift):
+                skipped.append(f"{condition}/{shift.name}")
+                continue
+            env = shift.apply(job.env)
+            shifted = rollout(
+                agent(ensemble, job, job.eval_lambda_var, job.eval_episodes),
+                env,
+                job.eval_episodes,
+                seed=seed,
+                options=job.reset_options(),
+            )
+            shifted_experience = ExperienceSet(ensemble.config)
+            shifted_experience.add(shifted)
+            shifted_labels = shifted_experience.labels(job.training.label, job.training.label_horizon)
+            rows += shift_rows(
+                ensemble,
+                condition,
+                index,
+                shift,
+                shifted.obs,
+                shifted.actions,
+                shifted.episode,
+                shifted_labels,
+                env.dt,
+                result,
+                reference.obs,
+                reference.episode,
+                seed,
+                knn_ks=KNN_KS,
+            )
+            rows.append(_on_policy_row(condition, shift.name, index, shifted, batch))
     metrics = {
         "battery/steps": float(len(batch.episode)),
         "battery/reference_steps": float(len(reference.episode)),
@@ -87,10 +174,11 @@ def run(spec, out: Path) -> dict[str, Any]:
     }
     for row in rows:
         where = "clean" if row["level"] == "clean" else f"{row['condition']}/L{row['level_index']}"
-        for name in ("auroc", "aupr", "fpr95", "ratio", "ece", "brier", "nll"):
+        for name in ("auroc", "aupr", "fpr95", "ratio", "ece", "brier", "nll", *ON_POLICY, "spread_ratio"):
             value = row.get(name)
             if value is not None and not (isinstance(value, float) and math.isnan(value)):
                 metrics[f"battery/{where}/{row['detector']}/{name}"] = float(value)
+    metrics["battery/shifts_skipped"] = float(len(skipped))
     pd.DataFrame(rows).to_csv(out / "battery.csv", index=False)
 
     curves = []

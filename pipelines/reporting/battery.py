@@ -10,10 +10,14 @@ Every number is a mean over seeds with its 95 % CI (normal approximation,
   (ECE over 15 bins, Brier, NLL) in distribution and under each level;
 - the monotonicity of each detector's AUROC (and of the variance ratio) across a condition's levels:
   Spearman's rho per seed, averaged, with a bootstrap CI over seeds (:func:`safenav.battery.monotonicity`);
+- ``<study>_on_policy.csv`` (:func:`paired_on_policy`): per clean, shift and every-step corruption level, each model's collision
+  and goal rates on policy, their per-seed difference aware - unaware with a bootstrap CI and a sign-flip
+  p-value, and the on-policy variance ratio;
 - ``<study>_runs.csv``: one row per (run, condition, level, detector), naming its MLflow run;
-- ``<study>_severity.png`` (variance ratio and AUROC against severity), ``<study>_roc.png`` (ROC curves at
-  the paper's level of each condition, TPR averaged over seeds on a grid of FPR) and
-  ``<study>_reliability.png`` (reliability diagrams, bins pooled over seeds).
+- ``<study>_severity.png`` (variance ratio and AUROC against severity, the corruptions),
+  ``<study>_shifts.png`` (the same for the shifts), ``<study>_on_policy.png`` (collisions on policy per
+  level, both models), ``<study>_roc.png`` (ROC curves at the paper's level of each condition, TPR averaged over
+  seeds on a grid of FPR) and ``<study>_reliability.png`` (reliability diagrams, bins pooled over seeds).
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ from pipelines.reporting.claims import mean_ci
 #: chosen on the tuning seeds 100-102 at the quick budget (conf/studies/battery.yaml gives the numbers).
 CHOSEN_K = 1
 ARTIFACTS = ("battery.csv", "roc.csv", "reliability.csv")
+#: The columns of the job's on-policy rows (``detector == "on_policy"``) besides ``ratio``.
+ON_POLICY = ("collision", "goal", "timeout", "spread_ratio")
+#: Conditions whose levels have no order (monotonicity is not computed for them).
+CATEGORICAL = ("behaviour",)
 
 
 def load(plan, tracking_uri: str, experiment: str) -> dict[str, pd.DataFrame]:
@@ -78,15 +86,16 @@ def _stats(values) -> tuple[float, float, float, int]:
 
 def summarize(rows: pd.DataFrame) -> pd.DataFrame:
     """One row per (setting, model, condition, level, detector): mean and CI half-width of each metric over seeds."""
-    from safenav.battery import BATTERY
+    from safenav.battery import BATTERY, SHIFTS
 
     out = []
     groups = ["setting", "model", "condition", "level_index", "level", "detector"]
     for key, group in rows.groupby(groups, sort=False):
         entry = dict(zip(groups, key, strict=True))
         level = entry["level"]
-        entry["values"] = next((lv.values for lv in BATTERY.get(entry["condition"], ()) if lv.name == level), "")
-        for metric in ("auroc", "aupr", "fpr95", "ratio", "ece", "brier", "nll"):
+        levels = BATTERY.get(entry["condition"], ()) + SHIFTS.get(entry["condition"], ())
+        entry["values"] = next((lv.values for lv in levels if lv.name == level), "")
+        for metric in ("auroc", "aupr", "fpr95", "ratio", "ece", "brier", "nll", *ON_POLICY):
             if metric in group and group[metric].notna().any():
                 mean, _, ci, n = _stats(group[metric])
                 entry[metric], entry[f"{metric}_ci95"], entry["seeds"] = mean, ci, n
@@ -99,7 +108,7 @@ def monotonic(rows: pd.DataFrame) -> pd.DataFrame:
     from safenav.battery import monotonicity
 
     out = []
-    novel = rows[rows["level"] != "clean"]
+    novel = rows[(rows["level"] != "clean") & ~rows["condition"].isin(CATEGORICAL) & (rows["detector"] != "on_policy")]
     for (setting, model, condition, detector), group in novel.groupby(["setting", "model", "condition", "detector"]):
         for metric in ("auroc", "ratio"):
             if metric not in group or group[metric].isna().all():
@@ -122,6 +131,75 @@ def monotonic(rows: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def paired_on_policy(rows: pd.DataFrame) -> pd.DataFrame:
+    """Per (setting, condition, level): the aware and unaware models' collision and goal rates and their
+    difference aware - unaware per seed (the same evaluation episodes: both models' jobs roll out from the
+    same seeds), its mean, bootstrap 95 % CI (BCa) and the two-sided sign-flip p-value; and each model's
+    on-policy variance ratio to its clean episodes. Empty without both models."""
+    from pipelines.reporting.statistics import bootstrap_ci, sign_flip_test
+
+    picked = rows[rows["detector"] == "on_policy"]
+    if not {"aware", "unaware"} <= set(picked["model"]):
+        return pd.DataFrame()
+    out = []
+    keys = ["setting", "condition", "level_index", "level"]
+    for key, group in picked.groupby(keys, sort=False):
+        entry = dict(zip(keys, key, strict=True))
+        for metric in ("collision", "goal"):
+            table = group.pivot_table(index="seed", columns="model", values=metric)
+            if not {"aware", "unaware"} <= set(table.columns):
+                continue
+            both = table[["aware", "unaware"]].dropna()
+            diffs = (both["aware"] - both["unaware"]).to_numpy()
+            entry[f"{metric}_aware"], entry[f"{metric}_unaware"] = both["aware"].mean(), both["unaware"].mean()
+            entry[f"{metric}_diff"] = float(diffs.mean()) if len(diffs) else math.nan
+            low, high = bootstrap_ci(diffs) if len(diffs) > 1 else (math.nan, math.nan)
+            entry[f"{metric}_low"], entry[f"{metric}_high"] = low, high
+            entry[f"{metric}_p"] = sign_flip_test(diffs, "two-sided") if len(diffs) > 1 else math.nan
+            entry["seeds"] = len(diffs)
+        for model in ("aware", "unaware"):
+            entry[f"var_ratio_{model}"] = group.loc[group["model"] == model, "ratio"].mean()
+        out.append(entry)
+    return pd.DataFrame(out)
+
+
+def _paired_lines(paired: pd.DataFrame, setting: str) -> list[str]:
+    if len(paired) == 0:
+        return []
+    picked = paired[paired["setting"] == setting]
+    lines = [
+        "",
+        f"## Setting `{setting}`: on policy, aware against unaware (paired by seed)",
+        "",
+        "Each level's episodes driven by each model from the same seeds (the clean row: the evaluation "
+        "episodes; a corruption level at share 1: the same seeds, observed through it; a shift: the same seeds "
+        "in the shifted environment). Rates over seeds; the difference "
+        "aware - unaware per seed, its mean with a BCa bootstrap 95 % CI and the two-sided sign-flip p-value. "
+        "var ratio: the mean summed variance at the agent's decisions over its clean episodes'.",
+        "",
+        "| condition | level | collisions aware | unaware | aware - unaware [95 % CI] | p | goals aware | unaware "
+        "| aware - unaware [95 % CI] | p | var ratio aware | unaware |",
+        "|---" * 12 + "|",
+    ]
+
+    def num(value, digits=2):
+        return "n/a" if pd.isna(value) else f"{value:.{digits}f}"
+
+    for _, r in picked.iterrows():
+        cells = []
+        for metric in ("collision", "goal"):
+            diff = f"{num(r.get(f'{metric}_diff'))} [{num(r.get(f'{metric}_low'))}, {num(r.get(f'{metric}_high'))}]"
+            cells += [
+                num(r.get(f"{metric}_aware")),
+                num(r.get(f"{metric}_unaware")),
+                diff,
+                num(r.get(f"{metric}_p"), 3),
+            ]
+        cells += [num(r.get("var_ratio_aware")), num(r.get("var_ratio_unaware"))]
+        lines.append(f"| {r['condition']} | {r['level']} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _cell(summary_row, metric: str) -> str:
     if summary_row is None or metric not in summary_row or pd.isna(summary_row[metric]):
         return "n/a"
@@ -129,8 +207,11 @@ def _cell(summary_row, metric: str) -> str:
     return fmt((summary_row[metric], math.nan, ci if not pd.isna(ci) else math.nan, 0))
 
 
-def write_markdown(summary: pd.DataFrame, mono: pd.DataFrame, title: str, path: Path) -> None:
-    """The Markdown tables of :func:`summarize` and :func:`monotonic`, a section per setting and model."""
+def write_markdown(
+    summary: pd.DataFrame, mono: pd.DataFrame, title: str, path: Path, paired: pd.DataFrame | None = None
+) -> None:
+    """The Markdown tables of :func:`summarize` and :func:`monotonic`, a section per setting and model, and
+    those of :func:`paired_on_policy` per setting."""
     knn = f"knn_k{CHOSEN_K}"
     lines = [
         f"# {title}",
@@ -142,7 +223,15 @@ def write_markdown(summary: pd.DataFrame, mono: pd.DataFrame, title: str, path: 
         f"`knn_k<k>`: distance to the k-th nearest clean reference window (the tables' k = {CHOSEN_K}). "
         "`values`: whether the values a level writes are held by the training data (module docstring of "
         "`safenav/battery.py`). Calibration: P_coll of the primitive taken against the session's training label.",
+        "",
+        "Shifts (`ped_speed`, `ped_radius`, `turn`, `speed_change`, `head_on`, `behaviour`: "
+        "`safenav.battery.SHIFTS`) are other states, not a corruption of the same ones: each level's "
+        "episodes are driven in the shifted environment from the evaluation seeds, and its positives are "
+        "their steps (from the change on, for a mid-episode turn or speed change) against the clean "
+        "evaluation steps; `values` beyond: outside what the training episodes hold.",
     ]
+    paired = pd.DataFrame() if paired is None else paired
+    summary = summary[summary["detector"] != "on_policy"]
     for (setting, model), group in summary.groupby(["setting", "model"], sort=False):
         rows = {(r["condition"], r["level"], r["detector"]): r for _, r in group.iterrows()}
         levels = list(dict.fromkeys((r["condition"], r["level"], r["values"]) for _, r in group.iterrows()))
@@ -203,6 +292,8 @@ def write_markdown(summary: pd.DataFrame, mono: pd.DataFrame, title: str, path: 
                     bounds = "" if pd.isna(r["low"]) else f" [{r['low']:.2f}, {r['high']:.2f}]"
                     cells.append(f"{r['rho']:.2f}{bounds}")
             lines.append(f"| {condition} | " + " | ".join(cells) + " |")
+    for setting in dict.fromkeys(summary["setting"]):
+        lines += _paired_lines(paired, setting)
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -220,10 +311,16 @@ def _plt():
     return plt
 
 
-def plot_severity(summary: pd.DataFrame, setting: str, path: Path, stamp: str) -> None:
-    """Per condition: the summed variance's ratio to clean (top) and AUROC (bottom) against the level."""
+def plot_severity(
+    summary: pd.DataFrame, setting: str, path: Path, stamp: str, conditions=None, what: str = "fixed-state"
+) -> None:
+    """Per condition (of ``conditions``; default all): the summed variance's ratio to clean (top) and AUROC
+    (bottom) against the level."""
     plt = _plt()
     picked = summary[(summary["setting"] == setting) & (summary["condition"] != "clean")]
+    picked = picked[picked["detector"] != "on_policy"]
+    if conditions is not None:
+        picked = picked[picked["condition"].isin(list(conditions))]
     conditions = list(dict.fromkeys(picked["condition"]))
     fig, axes = plt.subplots(2, len(conditions), figsize=(2.6 * len(conditions), 5.2), squeeze=False)
     knn = f"knn_k{CHOSEN_K}"
@@ -256,7 +353,52 @@ def plot_severity(summary: pd.DataFrame, setting: str, path: Path, stamp: str) -
     axes[0, 0].set_ylabel("summed variance / clean")
     axes[1, 0].set_ylabel("AUROC")
     axes[1, 0].legend(fontsize=6)
-    fig.suptitle(f"Battery, setting {setting}: fixed-state severity response ({stamp})", fontsize=8)
+    fig.suptitle(f"Battery, setting {setting}: {what} severity response ({stamp})", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def plot_on_policy(summary: pd.DataFrame, setting: str, path: Path, stamp: str) -> None:
+    """Collisions on policy per level (the corruptions' levels at share 1 in the top row, the shifts below), both
+    models (means over seeds with 95 % CIs), each model's clean rate dotted."""
+    from safenav.battery import BATTERY, SHIFTS
+
+    plt = _plt()
+    picked = summary[(summary["setting"] == setting) & (summary["detector"] == "on_policy")]
+    panels = [[c for c in group if c in set(picked["condition"])] for group in (BATTERY, SHIFTS)]
+    panels = [row for row in panels if row]
+    if not panels:
+        return
+    width = max(len(row) for row in panels)
+    fig, axes = plt.subplots(len(panels), width, figsize=(2.4 * width, 2.9 * len(panels)), squeeze=False)
+    for ax in axes.flat[:]:
+        ax.set_visible(False)
+    for ax, condition in [(axes[r, c], name) for r, row in enumerate(panels) for c, name in enumerate(row)]:
+        ax.set_visible(True)
+        for offset, (model, color) in enumerate((("aware", "C0"), ("unaware", "C3"))):
+            line = picked[(picked["condition"] == condition) & (picked["model"] == model)].sort_values("level_index")
+            clean = picked[(picked["condition"] == "clean") & (picked["model"] == model)]
+            ax.errorbar(
+                line["level_index"] + (offset - 0.5) * 0.15,
+                line["collision"],
+                yerr=line["collision_ci95"].fillna(0),
+                color=color,
+                marker="o",
+                ms=3,
+                ls="",
+                capsize=2,
+                label=model,
+            )
+            if len(clean):
+                ax.axhline(float(clean["collision"].iloc[0]), color=color, lw=0.8, ls=":")
+        levels = picked[picked["condition"] == condition].drop_duplicates("level_index").sort_values("level_index")
+        ax.set_xticks(levels["level_index"], levels["level"], rotation=45, fontsize=7)
+        ax.set_title(condition, fontsize=9)
+        ax.set_ylim(0, 1)
+    axes[0, 0].set_ylabel("collision rate")
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(f"Battery, setting {setting}: collisions on policy per level, clean dotted ({stamp})", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -314,18 +456,28 @@ def plot_reliability(bins: pd.DataFrame, setting: str, path: Path, stamp: str) -
 
 def write(data: dict[str, pd.DataFrame], folder: Path, prefix: str, title: str, stamp: str) -> list[Path]:
     """Every file of the module docstring, ``<prefix>*`` in ``folder``; the paths written."""
+    from safenav.battery import BATTERY, SHIFTS
+
     rows = data["battery"]
-    summary, mono = summarize(rows), monotonic(rows)
-    files = [folder / f"{prefix}{suffix}" for suffix in (".md", ".csv", "_monotonicity.csv", "_runs.csv")]
-    write_markdown(summary, mono, title, files[0])
+    summary, mono, paired = summarize(rows), monotonic(rows), paired_on_policy(rows)
+    suffixes = (".md", ".csv", "_monotonicity.csv", "_runs.csv", "_on_policy.csv")
+    files = [folder / f"{prefix}{suffix}" for suffix in suffixes]
+    write_markdown(summary, mono, title, files[0], paired)
     summary.to_csv(files[1], index=False)
     mono.to_csv(files[2], index=False)
     rows.to_csv(files[3], index=False)
+    paired.to_csv(files[4], index=False)
     for setting in dict.fromkeys(summary["setting"]):
         tag = "" if setting == summary["setting"].iloc[0] else f"_{setting}"
-        figures = [folder / f"{prefix}{tag}_{name}.png" for name in ("severity", "roc", "reliability")]
-        plot_severity(summary, setting, figures[0], stamp)
-        plot_roc(data["roc"], setting, figures[1], stamp)
-        plot_reliability(data["reliability"], setting, figures[2], stamp)
-        files += figures
+        names = ("severity", "shifts", "on_policy", "roc", "reliability")
+        figures = dict(zip(names, (folder / f"{prefix}{tag}_{name}.png" for name in names), strict=True))
+        plot_severity(summary, setting, figures["severity"], stamp, BATTERY)
+        plot_roc(data["roc"], setting, figures["roc"], stamp)
+        plot_reliability(data["reliability"], setting, figures["reliability"], stamp)
+        drawn = ["severity", "roc", "reliability"]
+        if set(SHIFTS) & set(summary["condition"]):
+            plot_severity(summary, setting, figures["shifts"], stamp, SHIFTS, "shift")
+            plot_on_policy(summary, setting, figures["on_policy"], stamp)
+            drawn += ["shifts", "on_policy"]
+        files += [figures[name] for name in names if name in drawn]
     return files
