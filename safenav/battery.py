@@ -154,8 +154,9 @@ PAPER_LEVELS = {
 
 # -- shifts beyond the training ranges ---------------------------------------------------------------------
 class ShiftedPedestrian(PedestrianPolicy):
-    """``base``'s velocities, turned by ``turn`` rad (counter-clockwise) and scaled by ``speed_factor``, from
-    step ``after`` of each episode on: a pedestrian that changes course or pace mid-episode."""
+    """``base`` with a change of mind at step ``after`` of each episode: its goal turned by ``turn`` rad
+    (counter-clockwise) about its position then, and its preferred speed multiplied by ``speed_factor``.
+    From then on ``base`` walks to the new goal at the new speed, avoiding the robot as before."""
 
     name = "shifted"
 
@@ -167,20 +168,26 @@ class ShiftedPedestrian(PedestrianPolicy):
         self.base, self.turn, self.speed_factor, self.after = base, float(turn), float(speed_factor), after
 
     def check_crowd(self, num_pedestrians: int) -> None:
+        if num_pedestrians != 1:
+            raise ValueError(f"a change of mind applies to one pedestrian, got {num_pedestrians}")
         self.base.check_crowd(num_pedestrians)
 
     def velocities(self, state, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        vx, vy = (np.asarray(v, dtype=np.float64) for v in self.base.velocities(state, dt))
-        on = state.steps >= self.after  # (n_envs,), broadcast over a crowd's rows
-        c, s = np.cos(self.turn) * self.speed_factor, np.sin(self.turn) * self.speed_factor
-        return np.where(on, c * vx - s * vy, vx), np.where(on, s * vx + c * vy, vy)
+        now = state.steps == self.after  # (n_envs,): the episodes whose pedestrian changes its mind this step
+        if now.any():
+            gx, gy = state.ped_goal_x[now] - state.ped_x[now], state.ped_goal_y[now] - state.ped_y[now]
+            c, s = math.cos(self.turn), math.sin(self.turn)
+            state.ped_goal_x[now] = state.ped_x[now] + c * gx - s * gy
+            state.ped_goal_y[now] = state.ped_y[now] + s * gx + c * gy
+            state.ped_speed[now] *= self.speed_factor
+        return self.base.velocities(state, dt)
 
     def __repr__(self) -> str:
         return f"ShiftedPedestrian({self.base!r}, turn={self.turn:g}, speed_factor={self.speed_factor:g}, after={self.after})"
 
 
-#: When a mid-episode change of course or pace begins (s after the episode's start): before the pedestrian
-#: reaches the crossing in most episodes (it gets there after 1.2-5.6 s at 1 m/s).
+#: When a mid-episode change of destination or pace comes (s after the episode's start): before the
+#: pedestrian reaches the crossing in most episodes (it gets there after about 1-7 s at 1 m/s).
 CHANGE_AT = 1.0
 
 SHIFT_VALUES = ("held", "beyond")
@@ -189,8 +196,9 @@ SHIFT_VALUES = ("held", "beyond")
 @dataclass(frozen=True)
 class Shift:
     """One level of a shift of the environment: fields of :class:`~safenav.env.sim.EnvConfig` replaced, and
-    optionally a pedestrian that turns by ``turn_deg`` or changes its speed by ``speed_factor`` from
-    :data:`CHANGE_AT` on. ``values`` says whether the training episodes hold such situations."""
+    optionally a pedestrian that at :data:`CHANGE_AT` turns its goal by ``turn_deg`` or multiplies its speed
+    by ``speed_factor`` (:class:`ShiftedPedestrian`). ``values`` says whether the training episodes hold
+    such situations."""
 
     name: str
     env: tuple[tuple[str, Any], ...] = ()
@@ -210,9 +218,14 @@ class Shift:
     def changes_mid_episode(self) -> bool:
         return self.turn_deg != 0.0 or self.speed_factor != 1.0
 
-    def first_step(self, dt: float) -> int:
-        """The first step whose state the shift can have changed: the change's, or 0."""
+    def change_step(self, dt: float) -> int:
+        """The step whose pedestrian velocities are the first after the change (0 without one)."""
         return int(round(CHANGE_AT / dt)) if self.changes_mid_episode else 0
+
+    def first_step(self, dt: float) -> int:
+        """The first step whose observation the shift can have changed: 0, or the one after the change (the
+        velocities chosen at a step show in the next step's observation)."""
+        return self.change_step(dt) + 1 if self.changes_mid_episode else 0
 
     def apply(self, env: EnvConfig) -> EnvConfig:
         """``env`` with this shift: its fields replaced, its pedestrian wrapped when it changes mid-episode."""
@@ -225,7 +238,7 @@ class Shift:
         if shifted.num_pedestrians != 1:
             raise ValueError(f"a mid-episode change applies to one pedestrian, got {shifted.num_pedestrians}")
         pedestrian = ShiftedPedestrian(
-            shifted.policy, math.radians(self.turn_deg), self.speed_factor, self.first_step(shifted.dt)
+            shifted.policy, math.radians(self.turn_deg), self.speed_factor, self.change_step(shifted.dt)
         )
         return replace(shifted, pedestrian=pedestrian, pedestrian_kwargs={})
 
@@ -242,10 +255,11 @@ def _angles(low_deg: float, high_deg: float) -> Shift:
 
 #: Shifts of the pedestrian's physics, behaviour and start, each from mildest to most severe. The training
 #: environment (:class:`~safenav.env.sim.EnvConfig` defaults) has a pedestrian of radius 0.5 m at 1 m/s that
-#: keeps its course, crossing the robot's path at 45-135 degrees; every level lies outside that.
+#: keeps its goal, crossing the robot's path at 45-135 degrees; every level lies outside that.
 SHIFTS: dict[str, tuple[Shift, ...]] = {
     "ped_speed": _field_shift("pedestrian_speed", (1.25, 1.5, 2.0, 3.0), "m/s"),
-    "ped_radius": _field_shift("pedestrian_radius", (0.65, 0.8, 1.0, 1.5), "m"),
+    # (radius 1.25 m: about 2 % of the starts already overlap the robot, as the episode draw does not check)
+    "ped_radius": _field_shift("pedestrian_radius", (0.65, 0.8, 1.0, 1.25), "m"),
     "turn": tuple(Shift(f"turn={d:g}deg", turn_deg=d) for d in (30.0, 60.0, 90.0, 135.0)),
     "speed_change": tuple(Shift(f"x{f:g}", speed_factor=f) for f in (1.5, 2.0, 3.0)),
     "head_on": (_angles(135, 150), _angles(150, 165), _angles(165, 180)),
@@ -598,6 +612,7 @@ def shift_rows(
     labels: np.ndarray,
     dt: float,
     clean: BatteryResult,
+    clean_episode: np.ndarray,
     reference_obs: np.ndarray,
     reference_episode: np.ndarray,
     seed: int,
@@ -607,14 +622,28 @@ def shift_rows(
     shifted environment (``obs``, ``actions``, ``episode``, ``labels`` as in :func:`run_battery`).
 
     The positives are the shifted episodes' steps from :meth:`Shift.first_step` on (before a mid-episode change
-    the states are the training environment's), the negatives ``clean``'s steps: other states, so the AUROC
-    measures how far the shifted situations lie from the clean ones, not a corruption of the same states.
-    Calibration is of P_coll against the shifted steps' own training label. No rows when no step is left.
+    the states are the training environment's), the negatives the steps of ``clean`` (whose episodes
+    ``clean_episode`` numbers) from the same step on, so that both sides are as far into their episodes:
+    other states, so the AUROC measures how far the shifted situations lie from the clean ones, not a
+    corruption of the same states. Calibration is of P_coll against the shifted steps' own training label.
+    No rows when either side has no step left.
     """
     labels = np.asarray(labels, dtype=np.float64)
-    keep = _positions(np.asarray(episode)) >= shift.first_step(dt)
-    if not keep.any():
+    first = shift.first_step(dt)
+    keep = _positions(np.asarray(episode)) >= first
+    kept = _positions(np.asarray(clean_episode)) >= first
+    if len(kept) != len(clean.clean.var):
+        raise ValueError(f"clean_episode must number clean's {len(clean.clean.var)} steps, got {len(kept)}")
+    if not keep.any() or not kept.any():
         return []
+    clean = BatteryResult(
+        StepScores(**{name: getattr(clean.clean, name)[kept] for name in StepScores.__dataclass_fields__}),
+        {k: v[kept] for k, v in clean.clean_knn.items()},
+        {},
+        {},
+        clean.labels[kept],
+        {},
+    )
     hist = ensemble.config.history_length
     scores = step_scores(ensemble, obs, actions, episode, seed)
     windows = history_windows(obs, episode, hist)[keep]

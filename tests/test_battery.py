@@ -295,7 +295,8 @@ def test_every_shift_lies_outside_the_training_environment():
         for shift in levels:
             env = shift.apply(train)
             if shift.changes_mid_episode:
-                assert isinstance(env.policy, ShiftedPedestrian) and shift.first_step(train.dt) == 10
+                assert isinstance(env.policy, ShiftedPedestrian) and env.policy.after == 10
+                assert shift.first_step(train.dt) == 11  # velocities chosen at step 10 are observed at step 11
             elif condition != "behaviour" or dict(shift.env)["pedestrian"] != "ga3c":
                 assert env != train and shift.first_step(train.dt) == 0
     speeds = [dict(s.env)["pedestrian_speed"] for s in SHIFTS["ped_speed"]]
@@ -308,23 +309,33 @@ def test_every_shift_lies_outside_the_training_environment():
         Shift("bad", values="novel")
 
 
-def test_a_shifted_pedestrian_turns_and_speeds_up_from_its_step():
+def test_a_shifted_pedestrian_changes_its_goal_and_speed_at_its_step():
     from safenav.env.environment import PedestrianAvoidanceVectorEnv
     from safenav.env.pedestrians import NonCooperativePedestrian
 
-    env = PedestrianAvoidanceVectorEnv(3)
+    env = PedestrianAvoidanceVectorEnv(3, pedestrian="noncooperative")
     env.reset(seed=0)
     state = env.sim.state
     base = NonCooperativePedestrian()
     shifted = ShiftedPedestrian(base, math.pi / 2, 2.0, after=1)
     state.steps[:] = [0, 1, 5]
+    to_old = np.array([state.ped_goal_x - state.ped_x, state.ped_goal_y - state.ped_y])  # (2, n_envs)
+    speed_old = state.ped_speed.copy()
     bx, by = base.velocities(state, 0.1)
     sx, sy = shifted.velocities(state, 0.1)
-    np.testing.assert_allclose([sx[0], sy[0]], [bx[0], by[0]])  # before its step: the base pedestrian
-    np.testing.assert_allclose(sx[1:], -2 * by[1:])  # turned 90 degrees counter-clockwise, twice as fast
-    np.testing.assert_allclose(sy[1:], 2 * bx[1:])
+    to_new = np.array([state.ped_goal_x - state.ped_x, state.ped_goal_y - state.ped_y])
+    # Only the episode at step 1 changes its mind: its goal turned 90 degrees about the pedestrian, twice as fast.
+    np.testing.assert_allclose(to_new[:, [0, 2]], to_old[:, [0, 2]])
+    np.testing.assert_allclose([sx[0], sy[0], sx[2], sy[2]], [bx[0], by[0], bx[2], by[2]])
+    np.testing.assert_allclose(to_new[:, 1], [-to_old[1, 1], to_old[0, 1]])
+    np.testing.assert_allclose(state.ped_speed, speed_old * [1, 2, 1])
+    heading = np.array([sx[1], sy[1]]) / math.hypot(sx[1], sy[1])
+    np.testing.assert_allclose(heading, to_new[:, 1] / np.linalg.norm(to_new[:, 1]))
+    assert math.hypot(sx[1], sy[1]) == pytest.approx(min(2 * speed_old[1], np.linalg.norm(to_new[:, 1]) / 0.1))
     with pytest.raises(ValueError, match="speed_factor must be > 0"):
         ShiftedPedestrian(base, 0.0, 0.0)
+    with pytest.raises(ValueError, match="one pedestrian"):
+        ShiftedPedestrian(base).check_crowd(3)
 
 
 def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
@@ -351,6 +362,7 @@ def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
             np.zeros(len(shifted.episode)),
             env.dt,
             clean,
+            batch.episode,
             batch.obs,
             batch.episode,
             3,
@@ -362,7 +374,7 @@ def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
         if shift.name.startswith("radius"):  # the radius is part of the observation: every window is far
             assert by["knn_k1"]["auroc"] == 1.0
     # A mid-episode change that comes after every episode ended leaves no step to score.
-    late = Shift("late", turn_deg=10.0)  # from step 10 at dt 0.1
+    late = Shift("late", turn_deg=10.0)  # observed from step 11 at dt 0.1
     short = np.zeros(3, dtype=np.int64)
     assert (
         shift_rows(
@@ -376,6 +388,7 @@ def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
             np.zeros(3),
             0.1,
             clean,
+            batch.episode,
             batch.obs,
             batch.episode,
             3,
@@ -383,3 +396,25 @@ def test_shift_rows_score_the_shifted_episodes_against_the_clean_ones(episodes):
         )
         == []
     )
+
+
+def test_a_mid_episode_change_shows_first_at_its_first_step(episodes):
+    from safenav.battery import SHIFTS
+    from safenav.detection import _positions
+
+    ensemble, _ = episodes
+    shift = SHIFTS["turn"][-1]
+    runs = {}
+    for name, env in (("plain", EnvConfig()), ("shifted", shift.apply(EnvConfig()))):
+        agent = EnsembleAgent(
+            ensemble, CostWeights(200.0), 6, generator=torch.Generator().manual_seed(1), dropout=False
+        )
+        runs[name] = rollout(agent, env, 6, seed=5)
+    first = shift.first_step(EnvConfig().dt)
+    plain, shifted = runs["plain"], runs["shifted"]
+    for e in range(6):
+        a, b = plain.obs[plain.episode == e], shifted.obs[shifted.episode == e]
+        np.testing.assert_array_equal(a[:first], b[:first])  # the same states up to the change
+        if min(len(a), len(b)) > first:
+            assert not np.array_equal(a[first], b[first])  # its velocities show in the next observation
+    assert (_positions(shifted.episode) >= first).any()

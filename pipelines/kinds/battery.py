@@ -54,7 +54,8 @@ ON_POLICY = ("collision", "goal", "timeout")
 
 def _on_policy_row(condition: str, level: str, index: int, batch, clean) -> dict[str, Any]:
     """How the agent drove in ``batch`` (the clean episodes' row has ``condition`` clean): its outcome rates,
-    and its mean summed variance at the decisions and the mean spread of its variance term over ``clean``'s."""
+    and its mean summed variance at the decisions and the mean spread of its variance term over ``clean``'s
+    (NaN for the unaware model, whose variance term is 0)."""
     timeout = ~(batch.collision | batch.goal)
     var, spread = batch.var_sum.mean(), batch.term_spread[:, 0].mean()
     clean_var, clean_spread = clean.var_sum.mean(), clean.term_spread[:, 0].mean()
@@ -69,6 +70,17 @@ def _on_policy_row(condition: str, level: str, index: int, batch, clean) -> dict
         "ratio": float(var / clean_var) if clean_var > 0 else float("nan"),
         "spread_ratio": float(spread / clean_spread) if clean_spread > 0 else float("nan"),
     }
+
+
+def _ga3c_weights() -> str | None:
+    """The converted GA3C-CADRL weights' SHA-256 (their sidecar file), "present" without one, None if missing."""
+    from safenav.env.ga3c import weights_path  # deferred: the kind's library code
+
+    path = weights_path()
+    if not path.is_file():
+        return None
+    sidecar = path.with_name(path.name + ".sha256")
+    return sidecar.read_text().split()[0] if sidecar.is_file() else "present"
 
 
 def shift_available(shift) -> bool:
@@ -92,6 +104,8 @@ def key_inputs(cfg, job) -> dict[str, Any]:
         "knn_ks": list(KNN_KS),
         "reference_factor": REFERENCE_FACTOR,
         "label": {"label": job.training.label, "label_horizon": job.training.label_horizon},
+        # whether the GA3C-CADRL behaviour shift can run (shift_available): its rows exist only with the weights
+        "ga3c_weights": _ga3c_weights(),
     }
 
 
@@ -160,6 +174,7 @@ def run(spec, out: Path) -> dict[str, Any]:
                 shifted_labels,
                 env.dt,
                 result,
+                batch.episode,
                 reference.obs,
                 reference.episode,
                 seed,

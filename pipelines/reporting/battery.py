@@ -174,7 +174,8 @@ def _paired_lines(paired: pd.DataFrame, setting: str) -> list[str]:
         "Each level's episodes driven by each model from the same seeds (the clean row: the evaluation "
         "episodes; a corruption level at share 1: the same seeds, observed through it; a shift: the same seeds "
         "in the shifted environment). Rates over seeds; the difference "
-        "aware - unaware per seed, its mean with a BCa bootstrap 95 % CI and the two-sided sign-flip p-value. "
+        "aware - unaware per seed, its mean with a BCa bootstrap 95 % CI and the two-sided sign-flip p-value "
+        "(per level, uncorrected: exploratory, the battery gives no verdict). "
         "var ratio: the mean summed variance at the agent's decisions over its clean episodes'.",
         "",
         "| condition | level | collisions aware | unaware | aware - unaware [95 % CI] | p | goals aware | unaware "
@@ -475,7 +476,7 @@ def write(data: dict[str, pd.DataFrame], folder: Path, prefix: str, title: str, 
         plot_roc(data["roc"], setting, figures["roc"], stamp)
         plot_reliability(data["reliability"], setting, figures["reliability"], stamp)
         drawn = ["severity", "roc", "reliability"]
-        if set(SHIFTS) & set(summary["condition"]):
+        if set(SHIFTS) & set(summary.loc[summary["setting"] == setting, "condition"]):
             plot_severity(summary, setting, figures["shifts"], stamp, SHIFTS, "shift")
             plot_on_policy(summary, setting, figures["on_policy"], stamp)
             drawn += ["shifts", "on_policy"]
