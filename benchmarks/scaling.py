@@ -13,11 +13,11 @@ sums the jobs' own compute times (their cache entries' ``compute_s``); ``speedup
 1-worker wall time over the 2-worker one, of the same launcher.
 
 The per-job scheduling overhead of Dask is measured apart: ``--tasks`` no-op tasks go through
-joblib's Dask backend on the 1-worker cluster, and the overhead is their wall time per task
-(``dask_overhead_per_task_s``); ``dask_minus_joblib_per_job_s`` is the sweep's 1-worker Dask wall time
-minus its 1-worker joblib one, per job.
-From it and the job list of the paper-budget ``make reproduce`` (its cache, if ``--reproduce-cache``
-names it: every job's ``compute_s`` and its session), ``projection`` estimates that run's time on
+joblib's Dask backend on the 1-worker cluster, one task per batch (``batch_size=1``, as a sweep's
+long jobs are sent), and ``dask_overhead_per_task_s`` is their wall time per task;
+``dask_minus_joblib_per_job_s`` is the sweep's 1-worker Dask wall time minus its 1-worker joblib
+one, per job. From it and the job list of the paper-budget ``make reproduce`` (its cache, if
+``--reproduce-cache`` names it: every job's ``compute_s`` and its kind), ``projection`` estimates that run's time on
 16 and 64 workers: the longest of (total compute + overhead x jobs) / workers and the critical path
 (the longest session plus the longest job that waits for it), a bound that assumes every worker is
 as fast as one core here and the cache and tracking store keep up.
@@ -99,7 +99,7 @@ def dask_overhead(tasks: int) -> float:
         Parallel(n_jobs=-1)(delayed(_noop)(i) for i in range(10))  # warm the worker
         for _ in range(3):
             start = time.perf_counter()
-            Parallel(n_jobs=-1)(delayed(_noop)(i) for i in range(tasks))
+            Parallel(n_jobs=-1, batch_size=1)(delayed(_noop)(i) for i in range(tasks))
             times.append((time.perf_counter() - start) / tasks)
     return statistics.median(times)
 
