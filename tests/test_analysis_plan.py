@@ -255,8 +255,11 @@ def test_below_the_minimum_seeds_there_is_no_verdict(plan):
 
 
 def _committed_verdicts(claims_md: Path) -> list[str]:
+    """The old rule's verdicts of the plan's claims, read by the column's name (a notes column may follow)."""
     rows = [line for line in claims_md.read_text().splitlines() if line.startswith("| ") and "---" not in line]
-    return [row.strip(" |").split(" | ")[-1] for row in rows[1:12]]
+    cells = [[c.strip() for c in row.strip().strip("|").split("|")] for row in rows]
+    column = cells[0].index("verdict: old rule")
+    return [row[column] for row in cells[1:12]]
 
 
 @pytest.mark.parametrize("folder", ["results", "results/chosen"])
@@ -265,7 +268,10 @@ def test_the_ledger_on_committed_runs(plan, folder):
     ledger = ap.judge(runs, plan)
     assert list(ledger["claim_id"]) == list(EXPECTED)
     assert set(ledger["verdict"]) <= {"PASS", "FAIL"}
-    assert (ledger["n_seeds"] >= 18).all() and (ledger["n_seeds"] <= 20).all()
+    # the committed runs hold the plan's held-out seeds; the time to goal pairs only seeds where both reach goals
+    timed = ledger["claim_id"] == "longer_dropped"
+    assert (ledger.loc[~timed, "n_seeds"] == plan.held_out).all()
+    assert ledger.loc[timed, "n_seeds"].between(8, plan.held_out).all()
     tested = ledger[ledger["kind"] != "ordering"]
     assert tested["p"].between(0, 1).all() and (tested["ci_low"] <= tested["ci_high"]).all()
     # the old rule, reimplemented, gives the committed claims.md's verdicts (written by pipelines/paper_results.py)

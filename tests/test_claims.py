@@ -289,9 +289,9 @@ def test_restate_rejudges_the_committed_runs_in_a_copy(tmp_path, plan):
     for folder, study in ((copy, "table1"), (copy / "chosen", "table1_chosen")):
         committed = {claim: row["old"] for claim, row in comparison.parse_claims(folder / "claims.md").items()}
         text = comparison.restate(folder, "paper").read_text()
-        assert claims.recorded_plan(text)[1] == plan.hash and f"per study: {study} 20" in text
+        assert claims.recorded_plan(text)[1] == plan.hash and f"per study: {study} {plan.held_out}" in text
         assert f"restate {folder.name} --budget paper" in text
-        assert f"**Fewer seeds than the plan's {plan.held_out}** (at most 20 here)" in text
+        assert "Fewer seeds than the plan's" not in text  # the committed runs hold the plan's seeds
         rows = table_rows(text, "claim | plan id")
         assert len(rows) == len(plan.claims) and {r["verdict: plan"] for r in rows} <= {"PASS", "FAIL"}
         restated = comparison.parse_claims(folder / "claims.md")
