@@ -48,15 +48,17 @@ ga3c: $(GA3C_STAMP) ## GA3C-CADRL pedestrian: install TensorFlow and gym-collisi
 	touch $(GA3C_CONVERTED)
 
 BUDGET ?= paper
-# Seeds of the Table 1 study; empty: the study file's count for the budget (20 at paper).
+# Seeds of the Table 1 study; empty: the study file's count for the budget (40 at paper).
 SEEDS ?=
+# Some studies only (comma-separated names of conf/studies/), into results/<budget>-studies/; empty: every study.
+STUDIES ?=
 
 # reproduce checks its arguments (BUDGET, SEEDS) before it draws docs/episode.png or runs anything.
-reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about an hour), results/<budget>/ otherwise
-	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) --demo docs/episode.png
+reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about 2.5 h on 2 cores), results/<budget>/ otherwise
+	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STUDIES),--studies $(STUDIES)) --demo docs/episode.png
 
 status: $(STAMP) ## Each results folder of BUDGET: current, or stale with the kinds whose job code changed (computes nothing)
-	$(BIN)/python -m pipelines.reproduce --status --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS))
+	$(BIN)/python -m pipelines.reproduce --status --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STUDIES),--studies $(STUDIES))
 
 report: $(STAMP) ## One self-contained page per study folder (results/*/report.html) and results/index.html; computes nothing
 	$(BIN)/python -m pipelines.report --results results

@@ -2,6 +2,7 @@
 
     python -m pipelines.reproduce [--budget paper|quick|smoke] [--seeds 20] [--n-jobs -1] [--out results]
     python -m pipelines.reproduce --status [--budget ...] [--out ...]
+    python -m pipelines.reproduce --studies gentle,episode_label [--budget ...]
 
 A study is one file of ``conf/studies/`` (:mod:`pipelines.planning.studies`): its sweep
 overrides, seeds and budget per size, its MLflow experiment, and what it publishes into
@@ -18,7 +19,13 @@ MLflow experiments (``<experiment>_<budget>``), and ``--seeds`` (the seeds of th
 with ``cli_seeds: true``) at the paper budget writes ``results/paper-<N>-seeds/``. Every
 table, claims file and figure names its budget, seed counts, commit and job code hash.
 
-At ``--budget paper`` this is about an hour of work on two cores; every finished job is
+``--studies`` runs only the studies named and those their outputs read (a Table 1's side studies,
+the study a ``compare`` sets beside, every diagnosis study), into ``results/<budget>-studies/``
+(git-ignored; never into ``results/``, whose run record names every study). A study whose job code
+changed runs there in minutes; ``make reproduce`` then remakes ``results/`` from the cache.
+
+At ``--budget paper`` this is about two and a half hours of work on two cores from an empty cache
+(2 h 19 min for the committed results); every finished job is
 cached, so an interrupted run (Ctrl-C) continues where it stopped: it ends with one line
 naming the command that resumes it. It prints its plan first. Bad arguments exit 2.
 

@@ -14,6 +14,7 @@ from pipelines import kinds, reproduce
 from pipelines.planning.config import ROOT
 from pipelines.planning.studies import folders, load_all
 from pipelines.reporting.provenance import Provenance
+from pipelines.running import reproduction
 
 
 @pytest.fixture(scope="module")
@@ -296,6 +297,71 @@ def test_reproduce_rejects_bad_arguments(tmp_path, capsys):
     assert "unknown budget 'huge'; valid: ['paper', 'quick', 'smoke']" in capsys.readouterr().err
     assert reproduce.main(["--seeds", "1", "--out", str(tmp_path / "r")]) == 2
     assert not (tmp_path / "r").exists()
+
+
+def test_studies_names_its_studies_and_those_their_outputs_read():
+    studies = load_all(reproduce.STUDY_NAMES)
+    assert list(reproduction.chosen_studies(studies, None)) == list(studies)
+    assert list(reproduction.chosen_studies(studies, "gentle")) == ["gentle"]
+    # a Table 1's claims read its side studies; a compare reads the study it sets beside
+    assert set(reproduction.chosen_studies(studies, "table1_chosen")) == {
+        "table1_chosen",
+        "table1",
+        "local_minima",
+        "novelty_1d",
+    }
+    diagnosis = {name for name, study in studies.items() if "diagnosis" in study.outputs}
+    assert len(diagnosis) > 1 and set(reproduction.chosen_studies(studies, "diagnosis_lambda")) == diagnosis
+    assert list(reproduction.chosen_studies(studies, "noncooperative, gentle")) == [
+        name for name in studies if name in ("gentle", "noncooperative")
+    ]
+
+
+@pytest.mark.parametrize(
+    ("given", "says"),
+    [
+        (["--studies", "gentle,tabel1"], "--studies 'gentle,tabel1': ['tabel1'] is not a study; valid: "),
+        (["--studies", ""], "--studies '': [''] is not a study; valid: "),
+        (["--studies", "gentle", "--out", str(ROOT / "results")], "holds the committed results of every study"),
+    ],
+)
+def test_reproduce_refuses_bad_studies_before_anything_is_written(tmp_path, capsys, given, says):
+    before = sorted(p.name for p in (ROOT / "results").iterdir())
+    assert reproduce.main([*given, f"paths.cache={tmp_path / 'cache'}"]) == 2
+    err = capsys.readouterr().err
+    assert says in err and ("valid: local_minima" in err or "valid" not in says)
+    assert sorted(p.name for p in (ROOT / "results").iterdir()) == before
+    assert not (ROOT / "results" / "paper-studies").exists() and not (tmp_path / "cache").exists()
+
+
+def test_status_of_some_studies_lists_their_folders_only(capsys):
+    assert reproduce.main(["--status", "--studies", "gentle,episode_label"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines[:-1]] == ["results/episode_label", "results/gentle"]
+    assert "of 2 results folders" in lines[-1]
+
+
+@pytest.mark.slow
+def test_some_studies_from_an_empty_cache_remake_their_folders_byte_identical(smoke_run, tmp_path):
+    out, _ = smoke_run
+    again = tmp_path / "results"
+    args = [
+        "--budget",
+        "smoke",
+        "--studies",
+        "gentle,episode_label",
+        "--out",
+        str(again),
+        "progress=false",
+        f"paths.cache={tmp_path / 'cache'}",
+        f"tracking.uri=sqlite:///{tmp_path / 'db.sqlite'}",
+        f"tracking.artifact_root={tmp_path / 'art'}",
+    ]
+    assert reproduce.main(args) == 0
+    made = {p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name not in RUN_SPECIFIC}
+    assert {p.parts[0] for p in made} == {"gentle", "episode_label"}
+    differ = [str(p) for p in sorted(made) if not _same_file(out / p, again / p)]
+    assert made and not differ
 
 
 @pytest.mark.slow

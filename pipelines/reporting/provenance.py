@@ -319,9 +319,10 @@ def shown_path(path: Path) -> str:
         return str(path)
 
 
-def status_lines(out: Path, folders: dict[str, list[str]]) -> list[str]:
-    """What ``reproduce --status`` prints: one line per folder, then the count of stale ones."""
-    found = status(out, folders)
+def status_lines(out: Path, folders: dict[str, list[str]], only: set[str] | None = None) -> list[str]:
+    """What ``reproduce --status`` prints: one line per folder (of ``only``, if given), then the count of stale
+    ones. ``folders`` are those of every study, so that no study's folder is taken for a command's own."""
+    found = [s for s in status(out, folders) if only is None or s.folder in only]
     lines = [s.line(shown_path(out / s.folder)) for s in found]
     stale = sum(not s.current for s in found)
     commit = Provenance.of_checkout()

@@ -96,8 +96,38 @@ def parser(description: str) -> argparse.ArgumentParser:
         action="store_true",
         help="compute nothing: list each results folder (of --budget, --seeds or --out) as current or stale",
     )
+    parser.add_argument(
+        "--studies",
+        default=None,
+        help="only these studies (comma-separated names of conf/studies/) and the studies their outputs read; "
+        "their results go to results/<budget>-studies/ (default), never into results/",
+    )
     parser.add_argument("overrides", nargs="*", help="extra config overrides for every study (key=value)")
     return parser
+
+
+def chosen_studies(studies: dict[str, Study], names: str | None) -> dict[str, Study]:
+    """``studies``, or with ``--studies`` those named and every study their outputs read (in ``studies``' order):
+    the side studies of a Table 1's claims, the study a ``compare`` sets beside, every diagnosis study of the
+    diagnosis figure. ConfigError for a name that is no study."""
+    if names is None:
+        return studies
+    wanted = [name.strip() for name in names.split(",")]
+    unknown = [name for name in wanted if name not in studies]
+    if unknown:
+        raise ConfigError(f"--studies {names!r}: {unknown} is not a study; valid: {', '.join(studies)}")
+    keep: set[str] = set()
+    pending = list(wanted)
+    while pending:
+        name = pending.pop()
+        if name in keep:
+            continue
+        keep.add(name)
+        study = studies[name]
+        pending += [*study.claims_with, *([study.compare["with"]] if study.compare else [])]
+        if "diagnosis" in study.outputs:
+            pending += [other for other, s in studies.items() if "diagnosis" in s.outputs]
+    return {name: study for name, study in studies.items() if name in keep}
 
 
 def status(args: argparse.Namespace) -> int:
@@ -106,12 +136,14 @@ def status(args: argparse.Namespace) -> int:
         print(f"error: unknown budget {args.budget!r}; valid: {sorted(BUDGETS)}", file=sys.stderr)
         return 2
     try:
-        studies = load_all(STUDY_NAMES)
+        every = load_all(STUDY_NAMES)
+        studies = chosen_studies(every, args.studies)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    out = args.out if args.out is not None else default_out(args.budget, args.seeds, cli_seed_count(studies))
-    print("\n".join(provenance.status_lines(out, folders(studies))), flush=True)
+    out = args.out if args.out is not None else default_out(args.budget, args.seeds, cli_seed_count(every))
+    only = None if args.studies is None else set(folders(studies))
+    print("\n".join(provenance.status_lines(out, folders(every), only)), flush=True)
     return 0
 
 
@@ -144,9 +176,17 @@ def argument_error(args: argparse.Namespace) -> str | None:
 
 
 def results_folder(args: argparse.Namespace, studies: dict[str, Study]) -> Path:
-    """``--out``, or the default folder of the budget and seeds; ConfigError for another budget into results/."""
+    """``--out``, or the default folder of the budget and seeds (of the budget, ``results/<budget>-studies/``, with
+    ``--studies``); ConfigError for another budget or some of the studies into results/."""
     if args.out is None:
+        if args.studies is not None:
+            return COMMITTED / f"{args.budget}-studies"
         return default_out(args.budget, args.seeds, cli_seed_count(studies))
+    if args.studies is not None and args.out.expanduser().resolve() == COMMITTED.resolve():
+        raise ConfigError(
+            f"--out {args.out} holds the committed results of every study; --studies {args.studies} would "
+            f"rewrite its run record with some of them (leave out --out: results/{args.budget}-studies/)"
+        )
     if args.budget != "paper" and args.out.expanduser().resolve() == COMMITTED.resolve():
         raise ConfigError(
             f"--out {args.out} holds the committed paper-budget results; budget {args.budget!r} "
@@ -264,7 +304,7 @@ def reproduce(args: argparse.Namespace, raw: list[str]) -> int:
     try:
         if args.demo is not None:
             demo_episode.check_out(args.demo)  # a folder, or a file that is no .png, before any planning
-        studies = load_all(STUDY_NAMES)
+        studies = chosen_studies(load_all(STUDY_NAMES), args.studies)
         args.out = results_folder(args, studies)
         planned = plan_studies(args, studies)
     except ConfigError as err:
