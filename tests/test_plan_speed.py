@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from pipelines import reproduce, sweep
 from pipelines.planning import plan as planning
-from pipelines.planning.config import ConfigError, compose_config
+from pipelines.planning.config import ConfigError, build_job, build_jobs, compose_config
 from pipelines.planning.studies import load_all
 from pipelines.running import reproduction
 
@@ -47,9 +47,11 @@ def assert_same_plan(fast: sweep.Plan, slow: sweep.Plan) -> None:
 
 
 @pytest.mark.parametrize("name", reproduce.STUDY_NAMES)
-def test_the_fast_plan_of_every_study_equals_the_one_by_one_plan(name, tmp_path):
+def test_the_fast_plan_of_every_study_equals_the_one_by_one_plan(name, tmp_path, monkeypatch):
     overrides = smoke_overrides(name, tmp_path)
-    slow = sweep.plan(overrides, prepare=False, fast=False)
+    with monkeypatch.context() as one_by_one:  # every combination built by build_job too, none from another seed's
+        one_by_one.setattr(planning, "build_jobs", lambda: lambda cfg, resolved: build_job(cfg))
+        slow = sweep.plan(overrides, prepare=False, fast=False)
     with sweep.shared_composition():  # as reproduce plans its studies
         fast = sweep.plan(overrides, prepare=False)
     assert_same_plan(fast, slow)
@@ -137,3 +139,15 @@ def test_reproduce_plans_its_studies_inside_one_shared_composition(tmp_path, mon
     for one in planned.values():
         slow = one_by_one(one.overrides, prepare=False, fast=False)
         assert one.plan.fast and [s.key for s in one.plan.jobs] == [s.key for s in slow.jobs]
+
+
+def test_a_job_built_for_another_seed_is_the_job_of_its_own_seed():
+    build = build_jobs()
+    configs = [compose_config(["+scenario=noise", f"seed={seed}"]) for seed in (0, 7)]
+    other = compose_config(["+scenario=noise", "seed=7", "model=unaware"])
+    for cfg in (*configs, other):
+        assert build(cfg, OmegaConf.to_container(cfg)) == build_job(cfg)
+    bad = compose_config(["+scenario=noise", "seed=0"])
+    bad.seed = -1  # the seed is still checked when the rest of the job comes from another seed's
+    with pytest.raises(ConfigError, match="seed"):
+        build(bad, OmegaConf.to_container(bad))

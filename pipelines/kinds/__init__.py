@@ -16,7 +16,7 @@ import importlib
 import json
 import pkgutil
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -295,8 +295,11 @@ def jsonable(value: Any) -> Any:
         return [jsonable(v) for v in value]
     if isinstance(value, float | int | str | bool) or value is None:
         return value
+    if hasattr(value, "__dataclass_fields__") and not isinstance(value, type):
+        # as jsonable(asdict(value)), without asdict's deep copy of every field first
+        return {f.name: jsonable(getattr(value, f.name)) for f in sorted(fields(value), key=lambda f: f.name)}
     if hasattr(value, "__dataclass_fields__"):
-        return jsonable(asdict(value))
+        return jsonable(asdict(value))  # a dataclass itself, not an instance: asdict says so
     return str(value)
 
 

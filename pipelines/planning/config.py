@@ -17,9 +17,10 @@ import contextvars
 import inspect
 import math
 import os
+import pickle
 import re
 import tempfile
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -536,6 +537,26 @@ def build_job(cfg: DictConfig) -> JobConfig:
     check_work(job, limits_of(cfg))
     check_not_degenerate(job)
     return job
+
+
+def build_jobs(built: dict[bytes, JobConfig] | None = None):
+    """:func:`build_job` for many combinations: ``build(cfg, resolved)`` (``resolved``: the config as a plain
+    container). A combination whose resolved config equals one built before but for its top-level seed gets that
+    job with its own seed, checked as :func:`build_job` checks it: the seed is read nowhere else, and most
+    combinations of a study differ in their seed only."""
+    built = {} if built is None else built
+
+    def build(cfg: DictConfig, resolved: dict[str, Any]) -> JobConfig:
+        try:
+            content = pickle.dumps({k: v for k, v in resolved.items() if k != "seed"}, pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            return build_job(cfg)
+        if content not in built:
+            built[content] = build_job(cfg)
+            return built[content]
+        return replace(built[content], seed=_int(cfg, "seed", 0, maximum=MAX_SEED))
+
+    return build
 
 
 #: The limits of :func:`check_work`: the keys of the config node ``limits`` (conf/config.yaml), each a bound on

@@ -49,7 +49,7 @@ from pipelines.planning.config import (
     ConfigError,
     JobConfig,
     apply_model,
-    build_job,
+    build_jobs,
     check_additions,
     check_targets,
     check_writable,
@@ -196,9 +196,10 @@ def _planned(combos: list[list[str]], configs, known: dict | None = None) -> tup
     settings: dict[str, Any] = {}
     budgets: set[str] = set()
     cfg = None
+    build = build_jobs()
     for index, cfg, resolved in configs:
-        job = build_job(cfg)
         resolved = OmegaConf.to_container(cfg) if resolved is None else resolved
+        job = build(cfg, resolved)
         budgets.add(str(resolved["budget"].get("name", "custom")))
         settings = _same_settings(settings, _settings_of(resolved))
         planned[index] = _plan_combination(cfg, job, settings, resolved, known)
@@ -469,6 +470,7 @@ class _Composer:
         self.bases: dict[tuple[str, ...], _Base] = {}
         self.tails: dict[str, tuple[str, DictConfig] | None] = {}
         self.additions: set[tuple[str, ...]] = set()
+        self.composed: dict[tuple[str, ...], DictConfig | None] = {}
 
     def parse(self, text: str):
         if text not in self.parsed:
@@ -583,14 +585,19 @@ class _Composer:
     def compose(self, overrides: list[str]) -> DictConfig | None:
         """:func:`compose_config` of ``overrides``, or None if it cannot be derived here or is refused (compose_config
         then composes it itself, and says why)."""
-        try:
-            for _, cfg, resolved in self._derived([(0, list(overrides))]):
-                check_targets(resolved)
-                self.check_additions(list(overrides))
-                return cfg  # the class of this one combination is not used again
-        except (_Fallback, ConfigError):
-            return None
-        return None
+        key = tuple(overrides)
+        if key not in self.composed:  # the sweep checks compose each study's first combination more than once
+            self.composed[key] = None
+            try:
+                for _, cfg, resolved in self._derived([(0, list(overrides))]):
+                    check_targets(resolved)
+                    self.check_additions(list(overrides))
+                    self.composed[key] = cfg  # the class of this one combination is not used again
+                    break
+            except (_Fallback, ConfigError):
+                return None
+        cfg = self.composed[key]
+        return None if cfg is None else copy.deepcopy(cfg)  # the caller's own: compose_config writes into it
 
     def configs(self, combos: list[list[str]]):
         """(index, config, resolved config) of every combination, grouped by what they share."""
