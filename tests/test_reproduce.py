@@ -336,7 +336,7 @@ def test_reproduce_refuses_bad_studies_before_anything_is_written(tmp_path, caps
 
 def test_status_of_some_studies_lists_their_folders_only(capsys):
     assert reproduce.main(["--status", "--studies", "gentle,episode_label"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    lines = [line for line in capsys.readouterr().out.splitlines() if not line.startswith("note: ")]
     assert [line.split(":")[0] for line in lines[:-1]] == ["results/episode_label", "results/gentle"]
     assert "of 2 results folders" in lines[-1]
 

@@ -237,6 +237,8 @@ class FolderStatus:
     #: why it is unknown
     reason: str = ""
     made: str = ""
+    #: torch's CPU kernels on the machine that made it (its provenance's ``torch_cpu_capability``; "" if unknown)
+    kernels: str = ""
 
     @property
     def current(self) -> bool:
@@ -276,7 +278,8 @@ def folder_status(path: Path, folder: str, studies: list[str], code: dict[str, s
     commit = str(data.get("commit", "unknown"))[:10] + ("-dirty" if data.get("dirty") else "")
     made = f"commit {commit}, budget {data.get('budget', 'unknown')}, job code {data.get('code_hash', 'unknown')}"
     state = "stale" if changed or missing else "current"
-    return FolderStatus(folder, state, tuple(changed), missing, made=made)
+    kernels = str((data.get("machine") or {}).get("torch_cpu_capability") or "")
+    return FolderStatus(folder, state, tuple(changed), missing, made=made, kernels=kernels)
 
 
 def _current(kind: str, entry: dict[str, Any], code: dict[str, str]) -> str | None:
@@ -330,4 +333,12 @@ def status_lines(out: Path, folders: dict[str, list[str]], only: set[str] | None
         f"{len(found) - stale} current, {stale} stale of {len(found)} results folders, against the checkout "
         f"({commit.text('')})"
     )
+    here = torch.backends.cpu.get_cpu_capability()
+    other = sorted({s.kernels for s in found if s.kernels and s.kernels != here})
+    if other:
+        lines.append(
+            f"note: made with torch's {', '.join(other)} CPU kernels, this machine's are {here}: remade here, the "
+            "float sums differ in their last bits, and a paper-budget session whose decision flips parts from the "
+            "committed one (its numbers move within the seeds' spread; results/README.md, 'Across machines')"
+        )
     return lines
