@@ -99,7 +99,8 @@ def write(summary, by: str, title: str, out: Path) -> None:
     lines = [
         f"# {title}",
         "",
-        "Means ± 95 % CI over seeds (seeds per cell in the last column; the diagnosis studies use the tuning seeds 100-104, the Table 1 studies the held-out seeds 0-19).",
+        "Means ± 95 % CI over seeds (seeds per cell in the last column; the diagnosis studies use tuning seeds "
+        "from 100, the Table 1 studies held-out seeds from 0: none of these).",
         "",
         "## Fixed-state AUROC of the summed variance (aware model; corrupted against clean, same states)",
         "",
