@@ -19,13 +19,16 @@ MLflow experiments (``<experiment>_<budget>``), and ``--seeds`` (the seeds of th
 with ``cli_seeds: true``) at the paper budget writes ``results/paper-<N>-seeds/``. Every
 table, claims file and figure names its budget, seed counts, commit and job code hash.
 
-``--studies`` runs only the studies named and those their outputs read (a Table 1's side studies,
-the study a ``compare`` sets beside, every diagnosis study), into ``results/<budget>-studies/``
-(git-ignored; never into ``results/``, whose run record names every study). A study whose job code
-changed runs there in minutes; ``make reproduce`` then remakes ``results/`` from the cache.
+``--studies`` runs only the studies named and those their outputs read (a Table 1's side studies and
+the Table 1 a side study's files are written with, the study a ``compare`` sets beside, every
+diagnosis study), into ``results/<budget>-studies/`` (``results/paper-<N>-seeds-studies/`` with
+``--seeds``; git-ignored; never into the folder of a run of every study, whose run record names them
+all). It costs those studies' jobs only (e.g. `gentle` from an empty cache: 13 min at the paper
+budget); ``make reproduce`` then remakes ``results/`` with those jobs from the cache.
 
-At ``--budget paper`` this is about two and a half hours of work on two cores from an empty cache
-(2 h 19 min for the committed results); every finished job is
+At ``--budget paper`` this is about 2 h 20 min of work on two cores from an empty cache (the
+committed results: 2 h 19 min over three invocations, the virtual environment and some test runs
+included); every finished job is
 cached, so an interrupted run (Ctrl-C) continues where it stopped: it ends with one line
 naming the command that resumes it. It prints its plan first. Bad arguments exit 2.
 

@@ -142,11 +142,14 @@ def test_reproduce_plans_its_studies_inside_one_shared_composition(tmp_path, mon
 
 
 def test_a_job_built_for_another_seed_is_the_job_of_its_own_seed():
-    build = build_jobs()
+    built: dict = {}
+    build = build_jobs(built)
     configs = [compose_config(["+scenario=noise", f"seed={seed}"]) for seed in (0, 7)]
     other = compose_config(["+scenario=noise", "seed=7", "model=unaware"])
-    for cfg in (*configs, other):
-        assert build(cfg, OmegaConf.to_container(cfg)) == build_job(cfg)
+    jobs = [build(cfg, OmegaConf.to_container(cfg)) for cfg in (*configs, other)]
+    assert jobs == [build_job(cfg) for cfg in (*configs, other)]
+    assert len(built) == 2 and jobs[1].env is jobs[0].env  # seed 7's job was seed 0's, not built again
+    assert jobs[2].env is not jobs[0].env
     bad = compose_config(["+scenario=noise", "seed=0"])
     bad.seed = -1  # the seed is still checked when the rest of the job comes from another seed's
     with pytest.raises(ConfigError, match="seed"):

@@ -105,13 +105,15 @@ def test_a_folder_of_a_command_of_its_own_is_listed_and_judged_by_the_files_it_n
 
 
 def test_status_notes_folders_made_with_other_cpu_kernels_than_this_machines(tmp_path):
-    here = provenance.machine()["torch_cpu_capability"]
-    header = {"commit": "c" * 40, "dirty": False, "budget": "paper", "code_hash": "h", "machine": {}}
+    here = {"machine": provenance.machine(), "packages": provenance.packages()}
     code = provenance.current_code()
-    for folder, kernels in (("same", here), ("other", "NOT_" + here)):
-        header["machine"] = {"torch_cpu_capability": kernels}
+    other_cpu = {"machine": {**here["machine"], "cpu": "Another CPU"}, "packages": here["packages"]}
+    for folder, made in (("same", here), ("other", other_cpu)):
+        header = {"commit": "c" * 40, "dirty": False, "budget": "paper", "code_hash": "h", **made}
         provenance.write(tmp_path, header, {folder: {"kinds": {"session": code["session"]}}}, {folder: [folder]})
     lines = provenance.status_lines(tmp_path, {"same": ["same"], "other": ["other"]})
-    assert lines[-1].startswith(f"note: made with torch's NOT_{here} CPU kernels, this machine's are {here}: ")
+    capability = here["machine"]["torch_cpu_capability"]
+    assert lines[-1].startswith(f"note: made with torch's kernels for {capability} on Another CPU, torch ")
     assert lines[-2].startswith("2 current, 0 stale of 2 results folders")
     assert not provenance.status_lines(tmp_path, {"same": ["same"]}, only={"same"})[-1].startswith("note")
+    assert provenance.kernels_of({"machine": {}}) == ""  # a provenance without the capability: no note

@@ -303,6 +303,8 @@ def test_studies_names_its_studies_and_those_their_outputs_read():
     studies = load_all(reproduce.STUDY_NAMES)
     assert list(reproduction.chosen_studies(studies, None)) == list(studies)
     assert list(reproduction.chosen_studies(studies, "gentle")) == ["gentle"]
+    # a side study writes nothing itself: the Table 1 whose claims write its files comes too
+    assert set(reproduction.chosen_studies(studies, "local_minima")) == {"table1", "local_minima", "novelty_1d"}
     # a Table 1's claims read its side studies; a compare reads the study it sets beside
     assert set(reproduction.chosen_studies(studies, "table1_chosen")) == {
         "table1_chosen",
@@ -322,7 +324,9 @@ def test_studies_names_its_studies_and_those_their_outputs_read():
     [
         (["--studies", "gentle,tabel1"], "--studies 'gentle,tabel1': ['tabel1'] is not a study; valid: "),
         (["--studies", ""], "--studies '': [''] is not a study; valid: "),
-        (["--studies", "gentle", "--out", str(ROOT / "results")], "holds the committed results of every study"),
+        (["--studies", "gentle", "--out", str(ROOT / "results")], "is the folder of a run of every study"),
+        (["--studies", "gentle", "--out", str(ROOT / "results" / "paper-5-seeds")], "of a run of every study"),
+        (["--studies", "gentle", "--budget", "quick", "--out", str(ROOT / "results" / "quick")], "every study"),
     ],
 )
 def test_reproduce_refuses_bad_studies_before_anything_is_written(tmp_path, capsys, given, says):
@@ -332,6 +336,17 @@ def test_reproduce_refuses_bad_studies_before_anything_is_written(tmp_path, caps
     assert says in err and ("valid: local_minima" in err or "valid" not in says)
     assert sorted(p.name for p in (ROOT / "results").iterdir()) == before
     assert not (ROOT / "results" / "paper-studies").exists() and not (tmp_path / "cache").exists()
+
+
+def test_some_studies_go_to_a_folder_of_their_budget_and_seeds():
+    studies = load_all(reproduce.STUDY_NAMES)
+    for given, folder in (
+        ([], "paper-studies"),
+        (["--seeds", "5"], "paper-5-seeds-studies"),
+        (["--budget", "quick"], "quick-studies"),
+    ):
+        args = reproduction.parser("reproduce").parse_args([*given, "--studies", "gentle"])
+        assert reproduction.results_folder(args, studies) == ROOT / "results" / folder
 
 
 def test_status_of_some_studies_lists_their_folders_only(capsys):

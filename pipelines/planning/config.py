@@ -543,7 +543,8 @@ def build_jobs(built: dict[bytes, JobConfig] | None = None):
     """:func:`build_job` for many combinations: ``build(cfg, resolved)`` (``resolved``: the config as a plain
     container). A combination whose resolved config equals one built before but for its top-level seed gets that
     job with its own seed, checked as :func:`build_job` checks it: the seed is read nowhere else, and most
-    combinations of a study differ in their seed only."""
+    combinations of a study differ in their seed only. Such jobs share their parts (``env``, ``training``, ...):
+    frozen dataclasses, which nothing changes after planning."""
     built = {} if built is None else built
 
     def build(cfg: DictConfig, resolved: dict[str, Any]) -> JobConfig:

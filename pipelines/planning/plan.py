@@ -587,15 +587,16 @@ class _Composer:
         then composes it itself, and says why)."""
         key = tuple(overrides)
         if key not in self.composed:  # the sweep checks compose each study's first combination more than once
-            self.composed[key] = None
+            derived = None
             try:
                 for _, cfg, resolved in self._derived([(0, list(overrides))]):
                     check_targets(resolved)
                     self.check_additions(list(overrides))
-                    self.composed[key] = cfg  # the class of this one combination is not used again
+                    derived = cfg  # the class of this one combination is not used again
                     break
             except (_Fallback, ConfigError):
-                return None
+                derived = None
+            self.composed[key] = derived
         cfg = self.composed[key]
         return None if cfg is None else copy.deepcopy(cfg)  # the caller's own: compose_config writes into it
 

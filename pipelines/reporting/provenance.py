@@ -237,7 +237,8 @@ class FolderStatus:
     #: why it is unknown
     reason: str = ""
     made: str = ""
-    #: torch's CPU kernels on the machine that made it (its provenance's ``torch_cpu_capability``; "" if unknown)
+    #: the kernels that made its numbers: torch's CPU capability, the CPU model and torch's version, as its
+    #: provenance records them (:func:`kernels_of`; "" if it records none)
     kernels: str = ""
 
     @property
@@ -278,8 +279,19 @@ def folder_status(path: Path, folder: str, studies: list[str], code: dict[str, s
     commit = str(data.get("commit", "unknown"))[:10] + ("-dirty" if data.get("dirty") else "")
     made = f"commit {commit}, budget {data.get('budget', 'unknown')}, job code {data.get('code_hash', 'unknown')}"
     state = "stale" if changed or missing else "current"
-    kernels = str((data.get("machine") or {}).get("torch_cpu_capability") or "")
-    return FolderStatus(folder, state, tuple(changed), missing, made=made, kernels=kernels)
+    return FolderStatus(folder, state, tuple(changed), missing, made=made, kernels=kernels_of(data))
+
+
+def kernels_of(data: dict[str, Any]) -> str:
+    """Which float kernels a provenance's numbers came from: torch's CPU capability, the CPU model and torch's
+    version (each picks kernels: the golden sessions differ between AVX-512 Intel and AVX-512 AMD); "" if it
+    records no capability."""
+    found = data.get("machine") or {}
+    capability = found.get("torch_cpu_capability")
+    if not capability:
+        return ""
+    torch_version = (data.get("packages") or {}).get("torch")
+    return f"{capability} on {found.get('cpu', 'an unknown CPU')}, torch {torch_version or 'unknown'}"
 
 
 def _current(kind: str, entry: dict[str, Any], code: dict[str, str]) -> str | None:
@@ -333,12 +345,13 @@ def status_lines(out: Path, folders: dict[str, list[str]], only: set[str] | None
         f"{len(found) - stale} current, {stale} stale of {len(found)} results folders, against the checkout "
         f"({commit.text('')})"
     )
-    here = torch.backends.cpu.get_cpu_capability()
+    here = kernels_of({"machine": machine(), "packages": packages()})
     other = sorted({s.kernels for s in found if s.kernels and s.kernels != here})
     if other:
         lines.append(
-            f"note: made with torch's {', '.join(other)} CPU kernels, this machine's are {here}: remade here, the "
-            "float sums differ in their last bits, and a paper-budget session whose decision flips parts from the "
-            "committed one (its numbers move within the seeds' spread; results/README.md, 'Across machines')"
+            f"note: made with torch's kernels for {'; '.join(other)}, this machine's are for {here}: remade here, "
+            "the float sums may differ in their last bits, and a paper-budget session whose decision flips parts "
+            "from the committed one (its numbers move within the seeds' spread; results/README.md, 'Across "
+            "machines')"
         )
     return lines

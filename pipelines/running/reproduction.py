@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -100,7 +101,9 @@ def parser(description: str) -> argparse.ArgumentParser:
         "--studies",
         default=None,
         help="only these studies (comma-separated names of conf/studies/) and the studies their outputs read; "
-        "their results go to results/<budget>-studies/ (default), never into results/",
+        "their results go to results/<budget>-studies/ (results/paper-<N>-seeds-studies/ with --seeds), never "
+        "into a run of every study's folder; each such run rewrites that folder's run record. With --status: "
+        "only those studies' folders of the folder --status reads (results/, or --out)",
     )
     parser.add_argument("overrides", nargs="*", help="extra config overrides for every study (key=value)")
     return parser
@@ -109,7 +112,8 @@ def parser(description: str) -> argparse.ArgumentParser:
 def chosen_studies(studies: dict[str, Study], names: str | None) -> dict[str, Study]:
     """``studies``, or with ``--studies`` those named and every study their outputs read (in ``studies``' order):
     the side studies of a Table 1's claims, the study a ``compare`` sets beside, every diagnosis study of the
-    diagnosis figure. ConfigError for a name that is no study."""
+    diagnosis figure; and for a side study (it writes nothing itself), the study whose claims write its files.
+    ConfigError for a name that is no study."""
     if names is None:
         return studies
     wanted = [name.strip() for name in names.split(",")]
@@ -125,6 +129,7 @@ def chosen_studies(studies: dict[str, Study], names: str | None) -> dict[str, St
         keep.add(name)
         study = studies[name]
         pending += [*study.claims_with, *([study.compare["with"]] if study.compare else [])]
+        pending += [other for other, s in studies.items() if name in s.claims_with]
         if "diagnosis" in study.outputs:
             pending += [other for other, s in studies.items() if "diagnosis" in s.outputs]
     return {name: study for name, study in studies.items() if name in keep}
@@ -178,14 +183,14 @@ def argument_error(args: argparse.Namespace) -> str | None:
 def results_folder(args: argparse.Namespace, studies: dict[str, Study]) -> Path:
     """``--out``, or the default folder of the budget and seeds (of the budget, ``results/<budget>-studies/``, with
     ``--studies``); ConfigError for another budget or some of the studies into results/."""
+    whole = default_out(args.budget, args.seeds, cli_seed_count(studies))
+    some = COMMITTED / f"{'paper' if whole == COMMITTED else whole.name}-studies"
     if args.out is None:
-        if args.studies is not None:
-            return COMMITTED / f"{args.budget}-studies"
-        return default_out(args.budget, args.seeds, cli_seed_count(studies))
-    if args.studies is not None and args.out.expanduser().resolve() == COMMITTED.resolve():
+        return some if args.studies is not None else whole
+    if args.studies is not None and _holds_a_whole_run(args.out):
         raise ConfigError(
-            f"--out {args.out} holds the committed results of every study; --studies {args.studies} would "
-            f"rewrite its run record with some of them (leave out --out: results/{args.budget}-studies/)"
+            f"--out {args.out} is the folder of a run of every study; --studies {args.studies} would rewrite its "
+            f"run record with some of them (leave out --out: {provenance.shown_path(some)}/)"
         )
     if args.budget != "paper" and args.out.expanduser().resolve() == COMMITTED.resolve():
         raise ConfigError(
@@ -193,6 +198,18 @@ def results_folder(args: argparse.Namespace, studies: dict[str, Study]) -> Path:
             f"writes to results/{args.budget}/ by default (leave out --out)"
         )
     return args.out
+
+
+def _holds_a_whole_run(out: Path) -> bool:
+    """Whether ``out`` is a folder that a run of every study writes by default: results/, results/<budget>/ or
+    results/paper-<N>-seeds/."""
+    where = out.expanduser().resolve()
+    committed = COMMITTED.resolve()
+    if where == committed:
+        return True
+    return where.parent == committed and (
+        where.name in BUDGETS or re.fullmatch(r"paper-\d+-seeds", where.name) is not None
+    )
 
 
 def plan_studies(args: argparse.Namespace, studies: dict[str, Study]) -> dict[str, Planned]:
