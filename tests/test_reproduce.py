@@ -17,6 +17,16 @@ from pipelines.reporting.provenance import Provenance
 from pipelines.running import reproduction
 
 
+def fresh_store(tmp) -> list[str]:
+    """reproduce's trailing overrides that give a run its own empty cache and MLflow store under ``tmp``."""
+    return [
+        "progress=false",
+        f"paths.cache={tmp / 'cache'}",
+        f"tracking.uri=sqlite:///{tmp / 'db.sqlite'}",
+        f"tracking.artifact_root={tmp / 'art'}",
+    ]
+
+
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("reproduce")
@@ -29,10 +39,7 @@ def smoke_run(tmp_path_factory):
         "2",
         "--out",
         str(out),
-        "progress=false",
-        f"paths.cache={tmp / 'cache'}",
-        f"tracking.uri={uri}",
-        f"tracking.artifact_root={tmp / 'art'}",
+        *fresh_store(tmp),
     ]
     assert reproduce.main(args) == 0
     return out, uri
@@ -367,10 +374,7 @@ def test_some_studies_from_an_empty_cache_remake_their_folders_byte_identical(sm
         "gentle,episode_label",
         "--out",
         str(again),
-        "progress=false",
-        f"paths.cache={tmp_path / 'cache'}",
-        f"tracking.uri=sqlite:///{tmp_path / 'db.sqlite'}",
-        f"tracking.artifact_root={tmp_path / 'art'}",
+        *fresh_store(tmp_path),
     ]
     assert reproduce.main(args) == 0
     made = {p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name not in RUN_SPECIFIC}
@@ -500,10 +504,7 @@ def test_the_same_commit_from_an_empty_cache_writes_byte_identical_tables(smoke_
         "1",  # another worker count too: the results do not depend on n_jobs
         "--out",
         str(again),
-        "progress=false",
-        f"paths.cache={tmp_path / 'cache'}",
-        f"tracking.uri=sqlite:///{tmp_path / 'db.sqlite'}",
-        f"tracking.artifact_root={tmp_path / 'art'}",
+        *fresh_store(tmp_path),
     ]
     assert reproduce.main(args) == 0
     first = {p.relative_to(out) for p in out.rglob("*") if p.is_file()}
