@@ -66,7 +66,7 @@ from scipy.stats import spearmanr
 
 from safenav.agent.estimator import Estimator, sample_mean_and_variance
 from safenav.detection import _CHUNK, _positions, auroc, corrupt_episodes, history_chunks
-from safenav.env.novelty import ObservationCorruption
+from safenav.env.novelty import ObservationCorruption, corrupt_observations
 from safenav.env.pedestrians import PedestrianPolicy
 from safenav.env.sim import EnvConfig
 
@@ -78,6 +78,7 @@ __all__ = [
     "Level",
     "Shift",
     "ShiftedPedestrian",
+    "PartiallyCorruptedAgent",
     "BatteryResult",
     "Calibration",
     "KNNDetector",
@@ -290,6 +291,60 @@ def corrupt_level(obs: np.ndarray, episode: np.ndarray, level: Level, rng: np.ra
         applied = rng.random(len(corrupted)) < level.share  # (steps,)
         corrupted = np.where(applied[:, None], corrupted, np.asarray(obs, dtype=np.float32))
     return corrupted
+
+
+class PartiallyCorruptedAgent:
+    """An agent that observes a ``level``'s corruption on a ``share`` of its steps, for driving on policy.
+
+    Wraps ``agent`` (an :class:`~safenav.agent.policy.EnsembleAgent`, or anything with its ``act``,
+    ``record``, ``reset`` and ``weights``) so that :func:`safenav.training.rollout` drives it as it
+    drives the agent under a :class:`~safenav.env.novelty.CorruptObservationVector`: the environment
+    is the clean one and only what the agent sees changes. At each decision every episode's
+    observation is corrupted with probability ``share``, drawn independently per episode and step
+    from a stream of ``seed`` alone (a mask draws nothing else, so one seed masks the same steps
+    under every mask of a share for as long as the same episodes run). The step's decision and the history it enters
+    (``record``) see the same observation. Only corruptions without memory qualify (no dropped
+    observation that holds the last delivered one).
+    """
+
+    def __init__(self, agent, level: Level, seed: int) -> None:
+        corruption = level.corruption
+        if corruption.drop_prob > 0 and corruption.dropped_encoding == "hold":
+            raise ValueError(
+                f"level {level.name!r} holds dropped observations (dropped_encoding='hold'), which needs each "
+                "episode's last delivered observation; valid: a corruption without memory (dropped_encoding='zeros')"
+            )
+        self.agent = agent
+        self.level = level
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5AFE, 0xBA77]))
+        self._clean: np.ndarray | None = None
+        self._seen: np.ndarray | None = None
+
+    @property
+    def weights(self):
+        return self.agent.weights
+
+    @weights.setter
+    def weights(self, value) -> None:
+        self.agent.weights = value
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        self.agent.reset(rows)
+        self._clean = self._seen = None
+
+    def act(self, obs: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        clean = np.asarray(obs, dtype=np.float32)
+        corrupted, _ = corrupt_observations(clean, self.level.corruption, self._rng)
+        if self.level.share < 1.0:
+            applied = self._rng.random(len(clean)) < self.level.share  # (episodes,)
+            corrupted = np.where(applied[:, None], corrupted, clean)
+        self._clean, self._seen = clean.copy(), corrupted
+        return self.agent.act(corrupted, rows)
+
+    def record(self, obs: np.ndarray, actions: np.ndarray, rows: np.ndarray | None = None) -> None:
+        if self._clean is None or not np.array_equal(np.asarray(obs, dtype=np.float32), self._clean):
+            raise ValueError("record() takes the observations of the act() just before it (as rollout passes them)")
+        self.agent.record(self._seen, actions, rows)
 
 
 # -- detection metrics (novel = the positive class) ---------------------------------------------------------

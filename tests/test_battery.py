@@ -15,6 +15,7 @@ from safenav.battery import (
     BATTERY,
     KNNDetector,
     Level,
+    PartiallyCorruptedAgent,
     Shift,
     ShiftedPedestrian,
     average_precision,
@@ -75,6 +76,62 @@ def test_a_partial_mask_changes_about_its_share_of_steps():
     masked = np.all(part[:, :2] == 0.0, axis=1)
     assert 0.22 < masked.mean() < 0.28
     np.testing.assert_array_equal(part[~masked], obs[~masked])
+
+
+def _driver(ensemble, episodes=6):
+    return EnsembleAgent(ensemble, CostWeights(200.0), episodes, generator=torch.Generator().manual_seed(1))
+
+
+def test_a_partially_corrupted_agent_at_share_1_drives_as_the_corruption_wrapper(episodes):
+    ensemble, _ = episodes
+    level = get_level("mask_pos", "share=1")
+    wrapped = rollout(PartiallyCorruptedAgent(_driver(ensemble), level, seed=3), EnvConfig(), 6, seed=5)
+    reference = rollout(_driver(ensemble), EnvConfig(), 6, seed=5, corruption=level.corruption)
+    np.testing.assert_array_equal(wrapped.actions, reference.actions)
+    np.testing.assert_array_equal(wrapped.var_sum, reference.var_sum)
+    np.testing.assert_array_equal(wrapped.collision, reference.collision)
+
+
+def test_a_partially_corrupted_agent_sees_the_mask_on_about_its_share_of_steps(episodes):
+    ensemble, _ = episodes
+    seen, episode = [], []
+
+    class Spy:  # the agent under the wrapper: records what it is shown
+        def __init__(self, inner):
+            self.inner, self.weights = inner, inner.weights
+
+        def reset(self, rows=None):
+            self.inner.reset(rows)
+
+        def act(self, obs, rows=None):
+            seen.append(obs.copy())
+            episode.append(rows)
+            return self.inner.act(obs, rows)
+
+        def record(self, obs, actions, rows=None):
+            np.testing.assert_array_equal(obs, seen[-1])  # the history gets what the decision saw
+            self.inner.record(obs, actions, rows)
+
+    level = get_level("mask_vel_fast", "share=0.25")
+    batch = rollout(PartiallyCorruptedAgent(Spy(_driver(ensemble, 20)), level, seed=3), EnvConfig(), 20, seed=5)
+    shown = np.concatenate(seen)[np.argsort(np.concatenate(episode), kind="stable")]  # rollout's order
+    masked = np.all(shown[:, 2:4] == 3.0, axis=1)
+    assert len(shown) == len(batch.obs) > 500
+    assert 0.2 < masked.mean() < 0.3
+    np.testing.assert_array_equal(shown[~masked], batch.obs[~masked])  # rollout logs the clean observations
+    assert not np.array_equal(shown[masked], batch.obs[masked])
+
+
+def test_a_partially_corrupted_agent_refuses_a_corruption_with_memory_and_a_foreign_record(episodes):
+    ensemble, _ = episodes
+    held = Level("held", ObservationCorruption(drop_prob=0.2, dropped_encoding="hold"), share=0.5)
+    with pytest.raises(ValueError, match="holds dropped observations.*valid: a corruption without memory"):
+        PartiallyCorruptedAgent(_driver(ensemble), held, seed=0)
+    agent = PartiallyCorruptedAgent(_driver(ensemble, 2), get_level("mask_pos", "share=0.5"), seed=0)
+    obs = np.ones((2, 7), dtype=np.float32)
+    chosen, _ = agent.act(obs)
+    with pytest.raises(ValueError, match="record\\(\\) takes the observations of the act\\(\\) just before it"):
+        agent.record(obs + 1.0, chosen)
 
 
 def test_metrics_match_sklearn_on_small_arrays():

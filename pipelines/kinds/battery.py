@@ -14,8 +14,9 @@ the levels' names. Each level of :data:`safenav.battery.SHIFTS` has its own epis
 agent in the shifted environment from the evaluation seed (so the two models' jobs meet the same
 situations): the same detectors score their steps against the clean ones
 (:func:`safenav.battery.shift_rows`). An ``on_policy`` row of each shift level, of the clean episodes and
-of each corruption level that applies at every step (``share`` 1; driven with that corruption) holds the collision, goal and
-timeout rates, the mean summed variance at the decisions over the clean episodes' (``ratio``) and the
+of each corruption level (driven with that corruption: at ``share`` 1 by the evaluation's corruption wrapper, at a
+smaller share by :class:`safenav.battery.PartiallyCorruptedAgent`, which corrupts that share of the agent's
+observations) holds the collision, goal and timeout rates, the mean summed variance at the decisions over the clean episodes' (``ratio``) and the
 spread of the variance term likewise (``spread_ratio``). ``roc.csv`` holds the ROC curves at
 :data:`safenav.battery.PAPER_LEVELS` on a grid of false-positive rates, and ``reliability.csv`` the
 reliability diagrams' bins.
@@ -111,7 +112,16 @@ def key_inputs(cfg, job) -> dict[str, Any]:
 
 def run(spec, out: Path) -> dict[str, Any]:
     # deferred: this kind's own library code, loaded when it runs (planning imports every kind)
-    from safenav.battery import BATTERY, PAPER_LEVELS, SHIFTS, calibration, roc_curve, run_battery, shift_rows
+    from safenav.battery import (
+        BATTERY,
+        PAPER_LEVELS,
+        SHIFTS,
+        PartiallyCorruptedAgent,
+        calibration,
+        roc_curve,
+        run_battery,
+        shift_rows,
+    )
     from safenav.training import ExperienceSet, rollout
 
     job = spec.job
@@ -134,18 +144,19 @@ def run(spec, out: Path) -> dict[str, Any]:
         knn_ks=KNN_KS,
     )
     rows = result.metrics() + [_on_policy_row("clean", "clean", -1, batch, batch)]
-    for condition, levels in BATTERY.items():  # on policy: the levels that corrupt every step
+    for condition, levels in BATTERY.items():  # on policy: every level, driven from the evaluation seed
         for index, level in enumerate(levels):
-            if level.share == 1.0:
-                driven = rollout(
-                    agent(ensemble, job, job.eval_lambda_var, job.eval_episodes),
-                    job.env,
-                    job.eval_episodes,
-                    seed=seed,
-                    corruption=level.corruption,
-                    options=job.reset_options(),
-                )
-                rows.append(_on_policy_row(condition, level.name, index, driven, batch))
+            driver = agent(ensemble, job, job.eval_lambda_var, job.eval_episodes)
+            every_step = level.share == 1.0
+            driven = rollout(
+                driver if every_step else PartiallyCorruptedAgent(driver, level, seed),
+                job.env,
+                job.eval_episodes,
+                seed=seed,
+                corruption=level.corruption if every_step else None,
+                options=job.reset_options(),
+            )
+            rows.append(_on_policy_row(condition, level.name, index, driven, batch))
     skipped = []
     for condition, levels in SHIFTS.items():
         for index, shift in enumerate(levels):

@@ -10,7 +10,7 @@ Every number is a mean over seeds with its 95 % CI (normal approximation,
   (ECE over 15 bins, Brier, NLL) in distribution and under each level;
 - the monotonicity of each detector's AUROC (and of the variance ratio) across a condition's levels:
   Spearman's rho per seed, averaged, with a bootstrap CI over seeds (:func:`safenav.battery.monotonicity`);
-- ``<study>_on_policy.csv`` (:func:`paired_on_policy`): per clean, shift and every-step corruption level, each model's collision
+- ``<study>_on_policy.csv`` (:func:`paired_on_policy`): per clean, shift and corruption level, each model's collision
   and goal rates on policy, their per-seed difference aware - unaware with a bootstrap CI and a sign-flip
   p-value, and the on-policy variance ratio;
 - ``<study>_runs.csv``: one row per (run, condition, level, detector), naming its MLflow run;
@@ -172,8 +172,8 @@ def _paired_lines(paired: pd.DataFrame, setting: str) -> list[str]:
         f"## Setting `{setting}`: on policy, aware against unaware (paired by seed)",
         "",
         "Each level's episodes driven by each model from the same seeds (the clean row: the evaluation "
-        "episodes; a corruption level at share 1: the same seeds, observed through it; a shift: the same seeds "
-        "in the shifted environment). Rates over seeds; the difference "
+        "episodes; a corruption level: the same seeds, observed through it, on that share of the steps for a "
+        "partial mask; a shift: the same seeds in the shifted environment). Rates over seeds; the difference "
         "aware - unaware per seed, its mean with a BCa bootstrap 95 % CI and the two-sided sign-flip p-value "
         "(per level, uncorrected: exploratory, the battery gives no verdict). "
         "var ratio: the mean summed variance at the agent's decisions over its clean episodes'.",
@@ -361,7 +361,7 @@ def plot_severity(
 
 
 def plot_on_policy(summary: pd.DataFrame, setting: str, path: Path, stamp: str) -> None:
-    """Collisions on policy per level (the corruptions' levels at share 1 in the top row, the shifts below), both
+    """Collisions on policy per level (the corruptions' levels in the top row, the shifts below), both
     models (means over seeds with 95 % CIs), each model's clean rate dotted."""
     from safenav.battery import BATTERY, SHIFTS
 
