@@ -297,14 +297,16 @@ class PartiallyCorruptedAgent:
     """An agent that observes a ``level``'s corruption on a ``share`` of its steps, for driving on policy.
 
     Wraps ``agent`` (an :class:`~safenav.agent.policy.EnsembleAgent`, or anything with its ``act``,
-    ``record``, ``reset`` and ``weights``) so that :func:`safenav.training.rollout` drives it as it
-    drives the agent under a :class:`~safenav.env.novelty.CorruptObservationVector`: the environment
-    is the clean one and only what the agent sees changes. At each decision every episode's
-    observation is corrupted with probability ``share``, drawn independently per episode and step
-    from a stream of ``seed`` alone (a mask draws nothing else, so one seed masks the same steps
-    under every mask of a share for as long as the same episodes run). The step's decision and the history it enters
-    (``record``) see the same observation. Only corruptions without memory qualify (no dropped
-    observation that holds the last delivered one).
+    ``record``, ``reset`` and ``weights``) for :func:`safenav.training.rollout`: the environment is
+    the clean one and only what the agent sees changes, as under rollout's ``corruption``. At each
+    decision every running episode's observation is corrupted with probability ``share``, drawn
+    independently per episode and step from a stream of ``seed`` alone; a mask draws nothing else,
+    so one seed masks the same steps under every mask of a share for as long as the same episodes
+    run. The step's decision and the history it enters (``record``) see the same observation.
+    Unlike rollout's ``corruption``, the batch rollout returns logs the clean observations (its
+    ``obs``), and a corruption that draws (noise, drops) draws from this stream, not the
+    environment wrapper's: only for a mask at share 1 are the two drives the same, decision for
+    decision. Corruptions with memory are refused (a dropped observation that holds the last one).
     """
 
     def __init__(self, agent, level: Level, seed: int) -> None:

@@ -15,6 +15,7 @@ from pipelines.planning.config import ROOT
 from pipelines.planning.studies import folders, load_all
 from pipelines.reporting.provenance import Provenance
 from pipelines.running import reproduction
+from safenav.battery import BATTERY
 
 
 def fresh_store(tmp) -> list[str]:
@@ -125,6 +126,11 @@ def test_every_output_is_written(smoke_run):
     for name in ("behaviour.md", "detection.md", "gentle/claims.md", "diagnosis/history.md"):
         assert made in (out / name).read_text(), name
     assert "`provenance.json`" in readme
+    # the battery pairs both models on policy at every corruption level, the partial masks included
+    paired = pd.read_csv(out / "battery" / "battery_on_policy.csv")
+    for condition, levels in BATTERY.items():
+        assert set(paired.loc[paired["condition"] == condition, "level"]) == {level.name for level in levels}
+    assert paired["collision_aware"].notna().all() and paired["collision_unaware"].notna().all()
 
 
 @pytest.mark.slow
