@@ -98,6 +98,7 @@ bench: $(TEST_STAMP) $(GA3C_STAMP) ## Run the speed benchmarks (figures in resul
 	$(BIN)/python benchmarks/mpc_latency.py
 	$(BIN)/python benchmarks/crowd_throughput.py
 	$(BIN)/python benchmarks/plan.py
+	$(BIN)/python benchmarks/job_times.py
 
 clean: ## Remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache .ruff_cache

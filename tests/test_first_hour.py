@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -141,7 +142,7 @@ def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
     assert out[1] == "plan sweep: budget smoke; models aware; scenarios clean; seeds 0; MLflow experiment 'sweep'"
     assert out[2] == (
         "plan sweep: 2 jobs (1 session, 1 evaluate): 0 cached, 2 to compute; time unknown "
-        "(no finished job of the same kind and size in the cache yet)"
+        "(no finished job of the same kind and size in the cache yet, and no reference time)"
     )
     # The README's sweep at this size: both models; the estimate comes from the compute times the cache recorded
     # for jobs of the same kind and size (the aware ones), and says that the unaware ones are unknown.
@@ -164,6 +165,49 @@ def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
         r"same kind and size; unknown for 6 job\(s\) never run at this size \(every 6\)",
         total,
     ), total
+
+
+def test_an_empty_cache_is_estimated_from_the_reference_times(tmp_path, monkeypatch):
+    # What a fresh clone's first plan prints: the reference time of each kind and size (benchmarks/job_times.py),
+    # where the cache knows none; the cache's own times where it does; "unknown" where neither knows.
+    small = ["+scenario=all", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"]
+    plan = sweep.plan(small, prepare=False)
+    sessions = {progress.signature("session", spec.key_inputs) for spec in plan.trains}
+    evaluations = {progress.signature("evaluate", spec.key_inputs) for spec in plan.evaluations}
+    reference = tmp_path / "job_times.json"
+    rows = [{"signature": list(sig), "compute_s": 30.0} for sig in sessions] + [
+        {"signature": list(sig), "compute_s": 4.0} for sig in evaluations
+    ]
+    reference.write_text(
+        json.dumps({"signatures": rows, "machine": {"cpu_model": "Test CPU"}, "git": {"commit": "0123456789abcdef"}})
+    )
+    monkeypatch.setattr(progress, "REFERENCE", reference)
+    monkeypatch.setattr(progress, "workers", lambda n_jobs, launcher: 2)
+    # two sessions on two workers (30 s), then ten evaluations (4 s each: 20 s)
+    assert progress.plan_lines("sweep", plan)[1] == (
+        "plan sweep: 12 jobs (2 session, 10 evaluate): 0 cached, 12 to compute; about 50 s on 2 worker(s), "
+        "from the reference times of each kind and size (job_times.json, one job of each measured on Test CPU at "
+        "commit 0123456789)"
+    )
+    reference.write_text(json.dumps({"signatures": rows[: len(sessions)], "machine": {}, "git": {}}))
+    assert progress.plan_lines("sweep", plan)[1] == (
+        "plan sweep: 12 jobs (2 session, 10 evaluate): 0 cached, 12 to compute; at least about 30 s on 2 worker(s), "
+        "from the reference times of each kind and size (job_times.json, one job of each measured on an unknown "
+        "CPU at commit unknown); unknown for 10 job(s) never run at this size"
+    )
+    assert sweep.main(["scenario=clean", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"]) == 0
+    reference.write_text(json.dumps({"signatures": rows}))
+    # the aware session and clean evaluation are cached, the other aware evaluations known from the cache; the
+    # unaware session and its five evaluations from the reference
+    mixed = progress.plan_lines("sweep", plan)[1]
+    assert re.fullmatch(
+        r"plan sweep: 12 jobs \(2 session, 10 evaluate\): 2 cached, 10 to compute; about \d+ s on 2 worker\(s\), "
+        r"from the median compute time of past jobs of the same kind and size \(6 job\(s\) from the reference "
+        r"times of job_times.json, one job of each measured on an unknown CPU at commit unknown\)",
+        mixed,
+    ), mixed
+    reference.write_text("{not json")
+    assert progress.reference_costs(reference) is None
 
 
 def test_help_gives_the_defaults_and_quotes_the_range(capsys):

@@ -4,9 +4,13 @@ The estimate comes from measured costs: every finished job records its compute
 time (``compute_s``, wall seconds) in its cache entry's ``result.json``. A job to
 compute is estimated by the median of the past jobs of the same kind and size (for
 a training: its budget, whether it uses the variance penalty and the pedestrian;
-for an evaluation: its episode count, penalty and pedestrian); where the cache
-holds no such job the estimate says "unknown" for it. Several studies run one after
-another (``make reproduce``) get a total (:func:`total_lines`), each job counted once.
+for an evaluation or a battery: its episode count, penalty and pedestrian). Where the
+cache holds no such job (a fresh clone's empty cache), the reference time of its kind
+and size is taken instead: one job of each, measured on one core by
+``benchmarks/job_times.py`` into ``results/benchmarks/job_times.json``
+(:func:`reference_costs`); the estimate names that file and its machine. A job neither
+knows is "unknown". Several studies run one after another (``make reproduce``) get a
+total (:func:`total_lines`), each job counted once.
 """
 
 from __future__ import annotations
@@ -21,8 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from pipelines.kinds import JobSpec, jsonable
+from pipelines.planning.config import ROOT
 
 Signature = tuple[Any, ...]
+#: The reference times' file: ``results/benchmarks/<REFERENCE_NAME>.json`` (``benchmarks/job_times.py``).
+REFERENCE_NAME = "job_times"
+REFERENCE = ROOT / "results" / "benchmarks" / f"{REFERENCE_NAME}.json"
 
 
 def signature(kind: str, key_inputs: dict[str, Any]) -> Signature:
@@ -39,7 +47,7 @@ def signature(kind: str, key_inputs: dict[str, Any]) -> Signature:
             aware,
             _value(env, "pedestrian"),
         )
-    if kind in ("evaluate", "detect"):
+    if kind in ("evaluate", "detect", "battery"):
         return (
             kind,
             _value(key_inputs, "eval_episodes"),
@@ -78,6 +86,29 @@ def past_costs(cache: Path, kinds: set[str]) -> dict[Signature, list[float]]:
     return costs
 
 
+@dataclass(frozen=True)
+class Reference:
+    """Reference compute times (s) by :func:`signature`, and where they were measured (for the estimate's words)."""
+
+    seconds: dict[Signature, float]
+    source: str
+
+
+def reference_costs(path: Path | None = None) -> Reference | None:
+    """The reference times of ``path`` (default :data:`REFERENCE`), None if it is missing or unreadable (the
+    estimate then says "unknown" for jobs the cache does not know, as it would without the file)."""
+    path = REFERENCE if path is None else path
+    try:
+        data = json.loads(path.read_text())
+        seconds = {tuple(row["signature"]): float(row["compute_s"]) for row in data["signatures"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    commit = str((data.get("git") or {}).get("commit") or "unknown")[:10]
+    cpu = (data.get("machine") or {}).get("cpu_model") or "an unknown CPU"
+    where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name
+    return Reference(seconds, f"{where}, one job of each measured on {cpu} at commit {commit}")
+
+
 def workers(n_jobs: int, launcher: dict[str, Any]) -> int | None:
     """How many jobs run at once (None: a cluster's, unknown here)."""
     if launcher.get("name") != "local":
@@ -97,7 +128,8 @@ def _duration(seconds: float) -> str:
 @dataclass(frozen=True)
 class Estimate:
     """Jobs of a plan cached and to compute, and the time to compute them (from past jobs of the same kind and
-    size: ``known`` jobs; ``unknown`` ones were never run at their size) on ``workers`` (None: a cluster's)."""
+    size: ``known`` jobs, ``referenced`` of them from the reference times of ``reference``; ``unknown`` ones
+    neither knows) on ``workers`` (None: a cluster's)."""
 
     cached: int
     todo: int
@@ -105,6 +137,8 @@ class Estimate:
     known: int
     unknown: int
     workers: int | None
+    referenced: int = 0
+    reference: str = ""
 
 
 def _estimate(plan, skip: set[str] | frozenset[str] = frozenset()) -> tuple[Estimate, set[str]]:
@@ -128,19 +162,25 @@ def _estimate(plan, skip: set[str] | frozenset[str] = frozenset()) -> tuple[Esti
     if count == 0:
         return Estimate(cached, 0, 0.0, 0, 0, at_once), keys
     costs = past_costs(plan.settings["cache"], {spec.kind for group in todo for spec in group})
-    total, unknown, known_jobs = 0.0, 0, 0
+    reference = reference_costs()
+    total, unknown, known_jobs, referenced = 0.0, 0, 0, 0
     for group in todo:
         times = []
         for spec in group:
-            past = costs.get(signature(spec.kind, spec.key_inputs))
+            sig = signature(spec.kind, spec.key_inputs)
+            past = costs.get(sig)
             if past:
                 times.append(statistics.median(past))
+            elif reference is not None and sig in reference.seconds:
+                times.append(reference.seconds[sig])
+                referenced += 1
             else:
                 unknown += 1
         known_jobs += len(times)
         if times:  # a group takes its share of the workers' time, and at least its longest job
             total += max(sum(times) / (at_once or 1), max(times))
-    return Estimate(cached, count, total, known_jobs, unknown, at_once), keys
+    source = reference.source if referenced and reference is not None else ""
+    return Estimate(cached, count, total, known_jobs, unknown, at_once, referenced, source), keys
 
 
 def _words(e: Estimate, where: str | None = None, unknown: str = "") -> str:
@@ -148,10 +188,17 @@ def _words(e: Estimate, where: str | None = None, unknown: str = "") -> str:
     if e.todo == 0:
         return "nothing to compute"
     if e.known == 0:
-        return "time unknown (no finished job of the same kind and size in the cache yet)"
+        return "time unknown (no finished job of the same kind and size in the cache yet, and no reference time)"
     if where is None:
         where = f"on {e.workers} worker(s)" if e.workers else "on one worker (the cluster's size is unknown here)"
-    text = f"about {_duration(e.seconds)} {where}, from the median compute time of past jobs of the same kind and size"
+    if e.referenced == e.known:
+        text = f"about {_duration(e.seconds)} {where}, from the reference times of each kind and size ({e.reference})"
+    else:
+        text = (
+            f"about {_duration(e.seconds)} {where}, from the median compute time of past jobs of the same kind and size"
+        )
+        if e.referenced:
+            text += f" ({e.referenced} job(s) from the reference times of {e.reference})"
     if e.unknown:
         text = f"at least {text}; unknown for {e.unknown} job(s) never run at this size{unknown}"
     return text
@@ -179,6 +226,8 @@ def total_lines(plans: dict[str, Any]) -> list[str]:
         sum(p.known for p in parts.values()),
         sum(p.unknown for p in parts.values()),
         None,
+        sum(p.referenced for p in parts.values()),
+        next((p.reference for p in parts.values() if p.reference), ""),
     )
     at_once = {p.workers for p in parts.values()}
     where = f"on {at_once.pop()} worker(s)" if len(at_once) == 1 and None not in at_once else "on each study's workers"
