@@ -24,3 +24,13 @@ def result_metrics(metrics: dict) -> dict:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(autouse=True)
+def no_reference_times(tmp_path_factory, monkeypatch):
+    """Plans in tests estimate from their own caches only, not from the committed reference times
+    (results/benchmarks/job_times.json), so that what they print does not depend on that file;
+    a test that wants reference times points ``progress.REFERENCE`` at its own file."""
+    from pipelines.running import progress
+
+    monkeypatch.setattr(progress, "REFERENCE", tmp_path_factory.getbasetemp() / "no-job-times.json")

@@ -152,7 +152,7 @@ def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
     assert re.fullmatch(
         r"plan sweep: 12 jobs \(2 session, 10 evaluate\): 2 cached, 10 to compute; "
         r"at least about \d+ (s|min) on \d+ worker\(s\), from the median compute time of past jobs "
-        r"of the same kind and size; unknown for 6 job\(s\) never run at this size",
+        r"of the same kind and size; unknown for 6 job\(s\) with no past or reference time at this size",
         counted,
     ), counted
     # Several studies (make reproduce) get a total: a job that two of them plan counts once, and it says where the
@@ -162,7 +162,7 @@ def test_the_sweep_says_what_it_runs_before_it_runs(tmp_path, capsys):
     assert re.fullmatch(
         r"plan total: 12 jobs of 2 studies \(2 planned by more than one study, counted once\): 2 cached, 10 to "
         r"compute; at least about \d+ (s|min) on \d+ worker\(s\), from the median compute time of past jobs of the "
-        r"same kind and size; unknown for 6 job\(s\) never run at this size \(every 6\)",
+        r"same kind and size; unknown for 6 job\(s\) with no past or reference time at this size \(every 6\)",
         total,
     ), total
 
@@ -186,14 +186,14 @@ def test_an_empty_cache_is_estimated_from_the_reference_times(tmp_path, monkeypa
     # two sessions on two workers (30 s), then ten evaluations (4 s each: 20 s)
     assert progress.plan_lines("sweep", plan)[1] == (
         "plan sweep: 12 jobs (2 session, 10 evaluate): 0 cached, 12 to compute; about 50 s on 2 worker(s), "
-        "from the reference times of each kind and size (job_times.json, one job of each measured on Test CPU at "
+        "from reference times of the same kind and size (job_times.json, one job of each measured on Test CPU at "
         "commit 0123456789)"
     )
     reference.write_text(json.dumps({"signatures": rows[: len(sessions)], "machine": {}, "git": {}}))
     assert progress.plan_lines("sweep", plan)[1] == (
         "plan sweep: 12 jobs (2 session, 10 evaluate): 0 cached, 12 to compute; at least about 30 s on 2 worker(s), "
-        "from the reference times of each kind and size (job_times.json, one job of each measured on an unknown "
-        "CPU at commit unknown); unknown for 10 job(s) never run at this size"
+        "from reference times of the same kind and size (job_times.json, one job of each measured on an unknown "
+        "CPU at an unknown commit); unknown for 10 job(s) with no past or reference time at this size"
     )
     assert sweep.main(["scenario=clean", "seed=0", *store_args(tmp_path), "budget.num_cycles=1"]) == 0
     reference.write_text(json.dumps({"signatures": rows}))
@@ -202,12 +202,18 @@ def test_an_empty_cache_is_estimated_from_the_reference_times(tmp_path, monkeypa
     mixed = progress.plan_lines("sweep", plan)[1]
     assert re.fullmatch(
         r"plan sweep: 12 jobs \(2 session, 10 evaluate\): 2 cached, 10 to compute; about \d+ s on 2 worker\(s\), "
-        r"from the median compute time of past jobs of the same kind and size \(6 job\(s\) from the reference "
-        r"times of job_times.json, one job of each measured on an unknown CPU at commit unknown\)",
+        r"from the median compute time of past jobs of the same kind and size \(6 job\(s\) from reference "
+        r"times: job_times.json, one job of each measured on an unknown CPU at an unknown commit\)",
         mixed,
     ), mixed
-    reference.write_text("{not json")
-    assert progress.reference_costs(reference) is None
+    for broken in (
+        "{not json",
+        '{"signatures": [{"signature": ["session"], "compute_s": NaN}]}',
+        '{"signatures": [], "git": "x"}',
+    ):
+        reference.write_text(broken)
+        assert progress.reference_costs(reference) is None, broken
+    assert progress.reference_costs(tmp_path / "missing.json") is None
 
 
 def test_help_gives_the_defaults_and_quotes_the_range(capsys):

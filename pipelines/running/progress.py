@@ -3,8 +3,9 @@
 The estimate comes from measured costs: every finished job records its compute
 time (``compute_s``, wall seconds) in its cache entry's ``result.json``. A job to
 compute is estimated by the median of the past jobs of the same kind and size (for
-a training: its budget, whether it uses the variance penalty and the pedestrian;
-for an evaluation or a battery: its episode count, penalty and pedestrian). Where the
+a training: its budget, whether it uses the variance penalty, the pedestrian and the
+ensemble's member count; for an evaluation, a detection or a battery: its episode
+count, penalty and pedestrian). Where the
 cache holds no such job (a fresh clone's empty cache), the reference time of its kind
 and size is taken instead: one job of each, measured on one core by
 ``benchmarks/job_times.py`` into ``results/benchmarks/job_times.json``
@@ -16,6 +17,7 @@ total (:func:`total_lines`), each job counted once.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import statistics
@@ -46,8 +48,9 @@ def signature(kind: str, key_inputs: dict[str, Any]) -> Signature:
             _value(t, "train_steps_per_cycle"),
             aware,
             _value(env, "pedestrian"),
+            (_value(key_inputs, "ensemble") or {}).get("num_members"),
         )
-    if kind in ("evaluate", "detect", "battery"):
+    if kind in ("evaluate", "detect", "battery", "evaluate_untrained", "evaluate_without_variance"):
         return (
             kind,
             _value(key_inputs, "eval_episodes"),
@@ -100,13 +103,24 @@ def reference_costs(path: Path | None = None) -> Reference | None:
     path = REFERENCE if path is None else path
     try:
         data = json.loads(path.read_text())
-        seconds = {tuple(row["signature"]): float(row["compute_s"]) for row in data["signatures"]}
-    except (OSError, ValueError, KeyError, TypeError):
+        seconds = {}
+        for row in data["signatures"]:
+            value = float(row["compute_s"])
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"compute_s {row['compute_s']!r}")
+            seconds[tuple(_hashable(part) for part in row["signature"])] = value
+        commit = (data.get("git") or {}).get("commit")
+        cpu = (data.get("machine") or {}).get("cpu_model")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
-    commit = str((data.get("git") or {}).get("commit") or "unknown")[:10]
-    cpu = (data.get("machine") or {}).get("cpu_model") or "an unknown CPU"
     where = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name
-    return Reference(seconds, f"{where}, one job of each measured on {cpu} at commit {commit}")
+    made = f"at commit {str(commit)[:10]}" if commit else "at an unknown commit"
+    return Reference(seconds, f"{where}, one job of each measured on {cpu or 'an unknown CPU'} {made}")
+
+
+def _hashable(part: Any) -> Any:
+    """A signature's part as JSON read it back: a list (JSON's tuple) as a tuple again."""
+    return tuple(_hashable(p) for p in part) if isinstance(part, list) else part
 
 
 def workers(n_jobs: int, launcher: dict[str, Any]) -> int | None:
@@ -192,15 +206,15 @@ def _words(e: Estimate, where: str | None = None, unknown: str = "") -> str:
     if where is None:
         where = f"on {e.workers} worker(s)" if e.workers else "on one worker (the cluster's size is unknown here)"
     if e.referenced == e.known:
-        text = f"about {_duration(e.seconds)} {where}, from the reference times of each kind and size ({e.reference})"
+        text = f"about {_duration(e.seconds)} {where}, from reference times of the same kind and size ({e.reference})"
     else:
         text = (
             f"about {_duration(e.seconds)} {where}, from the median compute time of past jobs of the same kind and size"
         )
         if e.referenced:
-            text += f" ({e.referenced} job(s) from the reference times of {e.reference})"
+            text += f" ({e.referenced} job(s) from reference times: {e.reference})"
     if e.unknown:
-        text = f"at least {text}; unknown for {e.unknown} job(s) never run at this size{unknown}"
+        text = f"at least {text}; unknown for {e.unknown} job(s) with no past or reference time at this size{unknown}"
     return text
 
 
