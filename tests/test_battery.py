@@ -82,7 +82,7 @@ def _driver(ensemble, episodes=6):
     return EnsembleAgent(ensemble, CostWeights(200.0), episodes, generator=torch.Generator().manual_seed(1))
 
 
-def test_a_partially_corrupted_agent_at_share_1_drives_as_the_corruption_wrapper(episodes):
+def test_a_partially_corrupted_agent_masking_every_step_drives_as_the_corruption_wrapper(episodes):
     ensemble, _ = episodes
     level = get_level("mask_pos", "share=1")
     wrapped = rollout(PartiallyCorruptedAgent(_driver(ensemble), level, seed=3), EnvConfig(), 6, seed=5)
@@ -90,6 +90,34 @@ def test_a_partially_corrupted_agent_at_share_1_drives_as_the_corruption_wrapper
     np.testing.assert_array_equal(wrapped.actions, reference.actions)
     np.testing.assert_array_equal(wrapped.var_sum, reference.var_sum)
     np.testing.assert_array_equal(wrapped.collision, reference.collision)
+
+
+def test_a_partially_corrupted_agent_masks_the_same_steps_for_the_same_seed(episodes):
+    ensemble, _ = episodes
+
+    def drive(condition, seed):
+        return rollout(
+            PartiallyCorruptedAgent(_driver(ensemble, 12), get_level(condition, "share=0.5"), seed=seed),
+            EnvConfig(),
+            12,
+            seed=5,
+        )
+
+    first, again, other = drive("mask_pos", 3), drive("mask_pos", 3), drive("mask_pos", 4)
+    np.testing.assert_array_equal(first.actions, again.actions)
+    np.testing.assert_array_equal(first.var_sum, again.var_sum)
+    assert not np.array_equal(first.var_sum[: len(other.var_sum)], other.var_sum[: len(first.var_sum)])
+
+    # the variance at the first decision of each episode: masked or not, by the seed's first draw alone, whatever
+    # is written there (a mask draws nothing else)
+    def at_start(batch):
+        return batch.var_sum[np.flatnonzero(np.r_[True, np.diff(batch.episode) != 0])]  # (episodes,)
+
+    clean = at_start(rollout(_driver(ensemble, 12), EnvConfig(), 12, seed=5))
+    masked_here = at_start(first) != clean
+    masked_far = at_start(drive("mask_pos_far", 3)) != clean
+    assert 0 < masked_here.sum() < len(clean)
+    np.testing.assert_array_equal(masked_here, masked_far)
 
 
 def test_a_partially_corrupted_agent_sees_the_mask_on_about_its_share_of_steps(episodes):
