@@ -343,12 +343,14 @@ def test_studies_names_its_studies_and_those_their_outputs_read():
     ],
 )
 def test_reproduce_refuses_bad_studies_before_anything_is_written(tmp_path, capsys, given, says):
-    before = sorted(p.name for p in (ROOT / "results").iterdir())
+    def written():  # every file under results/ (a checkout's own paper-studies/ too), with its time
+        return sorted((str(p), p.stat().st_mtime_ns) for p in (ROOT / "results").rglob("*"))
+
+    before = written()
     assert reproduce.main([*given, f"paths.cache={tmp_path / 'cache'}"]) == 2
     err = capsys.readouterr().err
     assert says in err and ("valid: local_minima" in err or "valid" not in says)
-    assert sorted(p.name for p in (ROOT / "results").iterdir()) == before
-    assert not (ROOT / "results" / "paper-studies").exists() and not (tmp_path / "cache").exists()
+    assert written() == before and not (tmp_path / "cache").exists()
 
 
 def test_some_studies_go_to_a_folder_of_their_budget_and_seeds():
