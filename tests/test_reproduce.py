@@ -5,6 +5,7 @@ The smoke run takes 4-5 minutes on two cores, so its tests are marked slow (`mak
 
 import json
 import re
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -28,22 +29,17 @@ def fresh_store(tmp) -> list[str]:
     ]
 
 
+def remake(tmp, *args: str) -> Path:
+    """A smoke-budget reproduce run with ``args`` into ``tmp/results``, from its own empty cache and store."""
+    again = tmp / "results"
+    assert reproduce.main(["--budget", "smoke", *args, "--out", str(again), *fresh_store(tmp)]) == 0
+    return again
+
+
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("reproduce")
-    out = tmp / "results"
-    uri = f"sqlite:///{tmp / 'db.sqlite'}"
-    args = [
-        "--budget",
-        "smoke",
-        "--n-jobs",
-        "2",
-        "--out",
-        str(out),
-        *fresh_store(tmp),
-    ]
-    assert reproduce.main(args) == 0
-    return out, uri
+    return remake(tmp, "--n-jobs", "2"), f"sqlite:///{tmp / 'db.sqlite'}"
 
 
 @pytest.mark.slow
@@ -374,17 +370,7 @@ def test_status_of_some_studies_lists_their_folders_only(capsys):
 @pytest.mark.slow
 def test_some_studies_from_an_empty_cache_remake_their_folders_byte_identical(smoke_run, tmp_path):
     out, _ = smoke_run
-    again = tmp_path / "results"
-    args = [
-        "--budget",
-        "smoke",
-        "--studies",
-        "gentle,episode_label",
-        "--out",
-        str(again),
-        *fresh_store(tmp_path),
-    ]
-    assert reproduce.main(args) == 0
+    again = remake(tmp_path, "--studies", "gentle,episode_label")
     made = {p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name not in RUN_SPECIFIC}
     assert {p.parts[0] for p in made} == {"gentle", "episode_label"}
     differ = [str(p) for p in sorted(made) if not _same_file(out / p, again / p)]
@@ -504,17 +490,7 @@ def _same_file(a, b) -> bool:
 @pytest.mark.slow
 def test_the_same_commit_from_an_empty_cache_writes_byte_identical_tables(smoke_run, tmp_path):
     out, _ = smoke_run
-    again = tmp_path / "results"
-    args = [
-        "--budget",
-        "smoke",
-        "--n-jobs",
-        "1",  # another worker count too: the results do not depend on n_jobs
-        "--out",
-        str(again),
-        *fresh_store(tmp_path),
-    ]
-    assert reproduce.main(args) == 0
+    again = remake(tmp_path, "--n-jobs", "1")  # another worker count too: the results do not depend on n_jobs
     first = {p.relative_to(out) for p in out.rglob("*") if p.is_file()}
     second = {p.relative_to(again) for p in again.rglob("*") if p.is_file()}
     assert first == second
