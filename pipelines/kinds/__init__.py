@@ -24,6 +24,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from pipelines.planning.config import ROOT, ConfigError, JobConfig
+from pipelines.planning.estimators import SWEEP_ESTIMATORS
 
 #: The library modules every kind runs (its configuration, environment, agent and training loop).
 LIBRARY = (
@@ -47,8 +48,7 @@ LIBRARY = (
     "agent/estimator",
     "agent/mpc",
     "agent/policy",
-    # The named estimators, each a module of safenav/agent/estimators/: a new one is hashed without an edit here.
-    *sorted(f"agent/estimators/{p.stem}" for p in (ROOT / "safenav" / "agent" / "estimators").glob("*.py")),
+    *(f"agent/estimators/{name}" for name in SWEEP_ESTIMATORS),
 )
 #: The module of this package that holds the code several kinds' runners share (hashed into each key).
 COMMON = "common"

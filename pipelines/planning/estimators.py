@@ -19,8 +19,20 @@ from __future__ import annotations
 from dataclasses import MISSING, asdict, fields
 from typing import Any
 
-from safenav.agent.estimator import DEFAULT_ESTIMATOR, EstimatorConfig, estimator_names, estimator_spec, find_estimator
+from safenav.agent.estimator import (
+    DEFAULT_ESTIMATOR,
+    ESTIMATOR_PACKAGE,
+    EstimatorConfig,
+    estimator_names,
+    estimator_spec,
+    find_estimator,
+)
 
+#: The modules of ``safenav/agent/estimators/`` the sweep's job code hashes (every kind's ``library``, in
+#: :mod:`pipelines.kinds`). A sweep runs only these (and estimators outside safenav, whose source goes into
+#: the key): a module added there joins this list, and with it every kind's job code, when a study of the
+#: sweep first runs it. Until then its own command hashes it (``deepset``: :mod:`pipelines.crowd_designs`).
+SWEEP_ESTIMATORS = ("__init__", "lstm", "pairwise")
 #: Shared settings the environment fixes (not configurable).
 FIXED = ("obs_dim", "num_primitives")
 #: The keys of the model node besides the named estimators' (no estimator may be named one of them).
@@ -73,6 +85,14 @@ def estimator_config(model: dict[str, Any]) -> EstimatorConfig:
     spec = model.get("estimator")
     cls = find_estimator(spec)
     name = estimator_spec(cls)
+    package, _, module = cls.__module__.rpartition(".")
+    if package == ESTIMATOR_PACKAGE and module not in SWEEP_ESTIMATORS:
+        runnable = [n for n in SWEEP_ESTIMATORS if not n.startswith("_")]
+        raise ValueError(
+            f"model.estimator={spec}: the sweep's job code does not hash the estimator module {cls.__module__}, so "
+            f"its cache could not tell its versions apart; valid: {runnable} (or a class outside safenav as "
+            "package.module:Class). pipelines.planning.estimators.SWEEP_ESTIMATORS says how one joins them"
+        )
     for other in estimator_names():
         defaults = own_defaults(find_estimator(other))
         changed = {k: v for k, v in (model.get(other) or {}).items() if defaults.get(k, v) != v}
