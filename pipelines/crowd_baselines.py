@@ -269,6 +269,7 @@ def main(argv: list[str] | None = None) -> Path:
         "runs": runs,
         "seeds": [1000 + i for i in range(args.cases)],
         "command": prov.shown(command),
+        "commit": provenance.commit,
         "sizes": {"cases": args.cases, "scenarios": args.scenarios, "policies": args.policies},
         "kinds": {EXPERIMENT: job},
         "code_files": list(CODE_FILES),
@@ -276,8 +277,7 @@ def main(argv: list[str] | None = None) -> Path:
         "computed": len(rows),
         "wall_time_s": round(wall, 1),
     }
-    folder = out.resolve()
-    prov.write(folder.parent, header, {EXPERIMENT: entry}, {folder.name: [EXPERIMENT]})
+    prov.write_entry(out.resolve(), header, EXPERIMENT, entry)
     print(f"wrote {out / 'baselines.csv'}, {out / 'baselines.md'} and {out / prov.FILE} ({provenance.text('')})")
     return out
 

@@ -48,7 +48,6 @@ import torch
 from joblib import Parallel, delayed
 from scipy.stats import binomtest
 
-from pipelines.planning.config import ROOT
 from safenav.agent.baselines import goal_seeking_action
 from safenav.agent.ensemble import EnsembleConfig
 from safenav.agent.estimators.deepset import DeepSetConfig
@@ -360,9 +359,7 @@ def report(args, rows, detection, sessions, evaluations, command, commit, code, 
         return float(np.mean(list(values)))
 
     def metric(design, model, condition, key) -> float:
-        return mean(
-            r[key] for r in rows if (r["design"], r["model"], r["condition"]) == (design, model, condition)
-        )
+        return mean(r[key] for r in rows if (r["design"], r["model"], r["condition"]) == (design, model, condition))
 
     chosen, mean_auroc, collide = choose(detection, rows, designs)
     lines = [
@@ -407,13 +404,19 @@ def report(args, rows, detection, sessions, evaluations, command, commit, code, 
         "",
         "## Fixed-state detection (aware model, its clean episodes; mean over seeds)",
         "",
-        "| design | " + " | ".join(f"{c} AUROC" for c in NOVEL) + " | " + " | ".join(f"{c} ratio" for c in NOVEL) + " |",
+        "| design | "
+        + " | ".join(f"{c} AUROC" for c in NOVEL)
+        + " | "
+        + " | ".join(f"{c} ratio" for c in NOVEL)
+        + " |",
         "|---|" + "---|" * (2 * len(NOVEL)),
     ]
     for d in designs:
         au = [mean(r["auroc"] for r in detection if (r["design"], r["condition"]) == (d, c)) for c in NOVEL]
         ra = [mean(r["ratio"] for r in detection if (r["design"], r["condition"]) == (d, c)) for c in NOVEL]
-        lines.append(f"| {d} | " + " | ".join(f"{a:.3f}" for a in au) + " | " + " | ".join(f"{x:.2f}" for x in ra) + " |")
+        lines.append(
+            f"| {d} | " + " | ".join(f"{a:.3f}" for a in au) + " | " + " | ".join(f"{x:.2f}" for x in ra) + " |"
+        )
     lines += [
         "",
         f"## On policy: collisions by condition, aware against unaware paired by episode ({n_seeds} seeds x {args.episodes} episodes)",

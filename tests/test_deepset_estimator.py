@@ -43,7 +43,9 @@ def permute_slots(x: torch.Tensor, order: list[int]) -> torch.Tensor:
 def decide(est: DeepSetEnsemble, steps: torch.Tensor, valid: torch.Tensor, seed: int = 7, dropout: bool = True):
     history, obs = steps[:, :HISTORY], steps[:, HISTORY, : obs_dim(N)]
     with torch.no_grad():
-        return est.primitive_samples(history, valid, obs, generator=torch.Generator().manual_seed(seed), dropout=dropout)
+        return est.primitive_samples(
+            history, valid, obs, generator=torch.Generator().manual_seed(seed), dropout=dropout
+        )
 
 
 @pytest.mark.parametrize("pooling", ["sum", "max"])
@@ -56,7 +58,9 @@ def test_the_prediction_is_the_same_for_every_order_of_the_slots(pooling, sites)
     torch.testing.assert_close(decide(est, permute_slots(steps, [2, 0, 3, 1]), valid), samples, atol=1e-6, rtol=0)
     windows = steps.expand(3, -1, -1, -1)
     logits = est.sequence_logits(windows, torch.ones(3, BATCH, HISTORY + 1, dtype=torch.bool), dropout=False)
-    permuted = est.sequence_logits(permute_slots(windows, [3, 2, 1, 0]), torch.ones_like(windows[..., 0], dtype=torch.bool), dropout=False)
+    permuted = est.sequence_logits(
+        permute_slots(windows, [3, 2, 1, 0]), torch.ones_like(windows[..., 0], dtype=torch.bool), dropout=False
+    )
     torch.testing.assert_close(permuted, logits, atol=1e-6, rtol=0)
 
 
@@ -144,9 +148,14 @@ def test_bad_settings_are_refused_with_the_valid_choices():
     with pytest.raises(ValueError, match="encoder_size"):
         DeepSetConfig(obs_dim=obs_dim(5), encoder_size=0)
     with pytest.raises(ValueError, match=r"inputs must have shape \(num_members=3"):
-        model().sequence_logits(torch.zeros(2, 1, 5, obs_dim(N) + NUM_PRIMITIVES), torch.ones(2, 1, 5, dtype=torch.bool))
+        model().sequence_logits(
+            torch.zeros(2, 1, 5, obs_dim(N) + NUM_PRIMITIVES), torch.ones(2, 1, 5, dtype=torch.bool)
+        )
 
 
 def test_the_sweep_refuses_an_estimator_its_job_code_does_not_hash():
-    with pytest.raises(ConfigError, match=r"model\.estimator=deepset: the sweep's job code does not hash.*valid: \['lstm', 'pairwise'\]"):
+    with pytest.raises(
+        ConfigError,
+        match=r"model\.estimator=deepset: the sweep's job code does not hash.*valid: \['lstm', 'pairwise'\]",
+    ):
         build_job(compose_config(["model.estimator=deepset", "+scenario=clean"]))

@@ -213,6 +213,26 @@ def write(out: Path, header: dict[str, Any], entries: dict[str, dict], folders: 
     return written
 
 
+def write_entry(folder: Path, header: dict[str, Any], name: str, entry: dict[str, Any]) -> Path:
+    """The provenance of a command of its own (``name``, :func:`run_header` and its entry) into ``folder``, beside
+    the entries other commands wrote there (``results/crowd/``: the baselines and the crowd study), which keep
+    their own commits and commands; the file's header is this run's. ValueError if the folder holds a
+    provenance.json that is no provenance (it is not overwritten)."""
+    found = read(folder)
+    entries: dict[str, dict] = {}
+    for other, kept in ((found or {}).get("studies") or {}).items():
+        if other == name:
+            continue
+        experiment = ((found.get("mlflow") or {}).get("experiments") or {}).get(other) or {}
+        entries[other] = {**kept, **{k: (found.get(k) or {}).get(other) for k in BY_STUDY}, **experiment}
+        entries[other].setdefault("commit", found.get("commit"))
+    entries[name] = entry
+    path = folder / FILE
+    folder.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(folder_data(folder.name, header, entries), indent=2) + "\n")
+    return path
+
+
 def read(folder: Path) -> dict[str, Any] | None:
     """A folder's provenance (None without one); ValueError if the file is no provenance."""
     path = folder / FILE

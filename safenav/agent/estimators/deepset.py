@@ -151,7 +151,9 @@ class DeepSetEnsemble(nn.Module):
                 f"inputs must have shape (num_members={cfg.num_members}, batch, steps, {cfg.input_size}), "
                 f"got {tuple(inputs.shape)}"
             )
-        return self.lstm.sequence_logits(self.encode(inputs, per_member=True), valid, generator=generator, dropout=dropout)
+        return self.lstm.sequence_logits(
+            self.encode(inputs, per_member=True), valid, generator=generator, dropout=dropout
+        )
 
     def optimizer(self, learning_rate: float) -> torch.optim.Optimizer:
         return adam(self.parameters(), learning_rate)

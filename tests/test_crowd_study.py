@@ -1,0 +1,135 @@
+"""The crowd study: the paper's agent on CrowdNav's protocol, the merged provenance of results/crowd, the command."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from pipelines import crowd_study
+from pipelines.reporting import provenance as prov
+from safenav.agent.crowdnav_agent import EnsembleRobot, crowd_observations
+from safenav.agent.estimators.deepset import DeepSetConfig, DeepSetEnsemble
+from safenav.agent.mpc import CostWeights
+from safenav.agent.policy import EnsembleAgent
+from safenav.env.crowdnav import CrowdState, get_scenario, run_cases
+from safenav.env.environment import PedestrianAvoidanceVectorEnv
+from safenav.env.sim import EnvConfig, obs_dim
+
+
+def test_the_protocol_observation_is_the_environments():
+    """The same world state gives the project's environment's observation, slots nearest first, in float32."""
+    env = PedestrianAvoidanceVectorEnv(4, **EnvConfig(num_pedestrians=5, pedestrian="labrvo").to_kwargs())
+    obs, _ = env.reset(seed=7)
+    for _ in range(6):  # some steps, so the velocities are not zero and the heading has turned
+        obs, *_ = env.step(np.array([0, 3, 7, 10]))
+    world = env.sim.true_state()
+    sc = dataclasses.replace(get_scenario("circle_crossing"), num_humans=5, human_radius=0.5)
+    state = CrowdState(
+        scenario=sc,
+        cases=np.arange(4),
+        robot_position=world["robot_position"],
+        robot_velocity=world["robot_velocity"],
+        robot_heading=world["robot_heading"],
+        robot_goal=world["robot_goal"],
+        human_position=world["pedestrian_position"],
+        human_velocity=world["pedestrian_velocity"],
+        human_goal=world["pedestrian_goal"],
+        time=np.zeros(4),
+        active=np.ones(4, dtype=bool),
+    )
+    np.testing.assert_allclose(crowd_observations(state), obs, atol=1e-5, rtol=0)
+
+
+def robot(humans: int, cases: int) -> EnsembleRobot:
+    est = DeepSetEnsemble(DeepSetConfig(obs_dim=obs_dim(humans)), generator=torch.Generator().manual_seed(0)).eval()
+    agent = EnsembleAgent(est, CostWeights(200.0), cases, dt=0.25, generator=torch.Generator().manual_seed(0))
+    return EnsembleRobot(agent, "aware")
+
+
+def test_the_agent_drives_crowdnav_cases_as_a_unicycle_at_its_preferred_speed():
+    sc = get_scenario("circle_crossing_visible")
+    run = run_cases(sc, robot(5, 3), 3, record_trajectories=True)
+    assert len(run.records) == 3 and {r.outcome for r in run.records} <= {"success", "collision", "timeout"}
+    speeds = np.hypot(*run.robot_velocities[:, 0].T)
+    np.testing.assert_allclose(speeds, sc.robot_v_pref)
+    with pytest.raises(ValueError, match=r"takes 32 floats for 3 episodes; the scenario has 10 humans \(62 floats\)"):
+        run_cases(dataclasses.replace(sc, num_humans=10), robot(5, 3), 3)
+    with pytest.raises(TypeError, match="EnsembleAgent"):
+        EnsembleRobot(object())
+
+
+def test_a_folder_keeps_every_commands_entry(tmp_path):
+    folder = tmp_path / "crowd"
+    header = prov.run_header(prov.Provenance("a" * 40, False, {"one": "1" * 16}), "cmd one", "crowd", [], 1.0, "none")
+    prov.write_entry(folder, header, "one", {"kinds": {"one": "1" * 16}, "seeds": [1], "experiment": "one"})
+    header2 = prov.run_header(prov.Provenance("b" * 40, False, {"two": "2" * 16}), "cmd two", "crowd", [], 1.0, "none")
+    prov.write_entry(folder, header2, "two", {"kinds": {"two": "2" * 16}, "seeds": [2], "commit": "b" * 40})
+    data = json.loads((folder / prov.FILE).read_text())
+    assert sorted(data["studies"]) == ["one", "two"] and data["commit"] == "b" * 40
+    assert data["studies"]["one"]["commit"] == "a" * 40 and data["seeds"] == {"one": [1], "two": [2]}
+    assert data["mlflow"]["experiments"]["one"]["experiment"] == "one"
+    status = prov.folder_status(folder, "crowd", ["one", "two"], {"one": "1" * 16, "two": "2" * 16})
+    assert status.current
+    (folder / prov.FILE).write_text("[]")
+    with pytest.raises(ValueError, match="holds no studies"):
+        prov.write_entry(folder, header, "one", {})
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--size", "2x8"], "--size must be three integers >= 1 as CYCLESxEPISODESxSTEPS (e.g. 40x256x100), got '2x8'"),
+        (["--seeds", "0"], "must be an integer >= 1, got '0'"),
+        (["--budget", "huge"], "argument --budget: invalid choice: 'huge'"),
+    ],
+)
+def test_bad_arguments_are_refused_naming_the_value(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        crowd_study.main([*argv, "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache")])
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_the_smoke_study_writes_its_tables_figures_and_provenance(tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    out, cache = tmp_path / "crowd", tmp_path / "cache"
+    argv = ["--budget", "smoke", "--cases", "2", "--out", str(out), "--cache", str(cache), "--jobs", "1"]
+    crowd_study.main(argv)
+    for name in (
+        "PLAN.md",
+        "claims.md",
+        "table1.md",
+        "crowdnav.md",
+        "runs.csv",
+        "crowdnav.csv",
+        "collisions.png",
+        "crossing.png",
+    ):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    tests = {r["test"] for r in rows if r["model"] == "aware"}
+    assert tests == {*crowd_study.CONDITIONS, *crowd_study.SHIFTS}
+    assert {r["seed"] for r in rows} == {"0", "1"}
+    claims = (out / "claims.md").read_text()
+    assert all(f"`{c['id']}`" in claims for c in crowd_study.PLAN["claims"]) and "no verdict" in claims
+    policies = {r["policy"] for r in csv.DictReader((out / "crowdnav.csv").open())}
+    assert policies == {*crowd_study.MODELS, *crowd_study.BASELINES}
+    data = json.loads((out / prov.FILE).read_text())
+    entry = data["studies"]["crowd_study"]
+    assert entry["kinds"] == {"crowd_study": crowd_study.code_hash()} and entry["computed"] == 4
+    assert prov.folder_status(out, "crowd", ["crowd_study"], {}).current
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
+    runs = client.search_runs([client.get_experiment_by_name("crowd_study").experiment_id])
+    assert len(runs) == 6 and all(
+        "clean.collision_rate" in r.data.metrics for r in runs if "goal_seeker" not in r.info.run_name
+    )
+    # A second run trains nothing: the sessions come from the cache.
+    crowd_study.main(argv)
+    assert json.loads((out / prov.FILE).read_text())["studies"]["crowd_study"]["computed"] == 0
