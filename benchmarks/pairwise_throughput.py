@@ -1,11 +1,13 @@
-"""Decisions per second of the pairwise estimator at N = 5 pedestrians, 256 episodes per call, one thread.
+"""Decisions per second of the crowd estimators at N = 5 pedestrians, 256 episodes per call, one thread.
 
 Prints the figures and writes results/benchmarks/pairwise.json. A decision is one episode's
 :meth:`safenav.agent.policy.EnsembleAgent.act`: the estimator's samples (5 members x 20 MC-dropout
 passes x 11 primitives, the default estimator ``lstm`` with its defaults, history length 4), the
 cost and the argmin. ``pairwise``: :class:`safenav.agent.estimators.pairwise.PairwiseEstimator` around
 the default estimator at N = 5, every slot present (the env's circle crossing), so each call runs
-256 x 5 one-pedestrian windows; ``single``: the default estimator itself on one-pedestrian
+256 x 5 one-pedestrian windows; ``deepset``: :class:`safenav.agent.estimators.deepset.DeepSetEnsemble` at
+N = 5 (its defaults: the crowd study's design, torch's operations); ``flat``: the default estimator on the
+whole crowd observation (32 floats); ``single``: the default estimator itself on one-pedestrian
 observations, the same 256 episodes per call, for reference. The observations and full histories come
 from the env (``num_pedestrians=5``, a few goal-seeking steps after reset). Also the median time of the
 pairwise call's parts in wall time (``breakdown_ms_wall``: the base estimator's batched call, everything else of the
@@ -13,7 +15,8 @@ samples, the cost).
 
 Each figure is the median over ``--repeats`` calls, interleaved (pairwise, then single) so machine
 noise hits both alike, in CPU time (``time.process_time``: on a shared machine wall time also counts
-the waits for a core) and wall time. Target (issue 26): >= 20,000 decisions/s at N = 5.
+the waits for a core) and wall time. Target (issue 26): >= 20,000 decisions/s at N = 5 with the default
+estimator (``meets_target``: pairwise around it; ``deepset_meets_target``: the crowd study's design).
 
     python benchmarks/pairwise_throughput.py [--repeats 30]
 """
@@ -31,11 +34,14 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from safenav.agent.baselines import goal_seeking_action  # noqa: E402
+from safenav.agent.ensemble import EnsembleConfig  # noqa: E402
 from safenav.agent.estimator import default_config, build_estimator  # noqa: E402
+from safenav.agent.estimators.deepset import DeepSetConfig  # noqa: E402
 from safenav.agent.estimators.pairwise import PairwiseEstimator  # noqa: E402
 from safenav.agent.mpc import CostWeights  # noqa: E402
 from safenav.agent.policy import EnsembleAgent  # noqa: E402
 from safenav.env.environment import PedestrianAvoidanceVectorEnv  # noqa: E402
+from safenav.env.sim import obs_dim  # noqa: E402
 
 BATCH = 256
 NUM_PEDESTRIANS = 5
@@ -67,7 +73,16 @@ def main() -> None:
     torch.set_num_threads(1)
     base = build_estimator(default_config(), generator=torch.Generator().manual_seed(0)).eval()
     pairwise = PairwiseEstimator.wrap(base, NUM_PEDESTRIANS)
-    agents = {"pairwise": filled_agent(pairwise, NUM_PEDESTRIANS), "single": filled_agent(base, 1)}
+    deepset = build_estimator(
+        DeepSetConfig(obs_dim=obs_dim(NUM_PEDESTRIANS)), generator=torch.Generator().manual_seed(0)
+    )
+    flat = build_estimator(EnsembleConfig(obs_dim=obs_dim(NUM_PEDESTRIANS)), generator=torch.Generator().manual_seed(0))
+    agents = {
+        "pairwise": filled_agent(pairwise, NUM_PEDESTRIANS),
+        "deepset": filled_agent(deepset.eval(), NUM_PEDESTRIANS),
+        "flat": filled_agent(flat.eval(), NUM_PEDESTRIANS),
+        "single": filled_agent(base, 1),
+    }
     assert agents["pairwise"][1][:, 5::6][:, :NUM_PEDESTRIANS].all(), "every slot present"
 
     # The base's batched call alone, timed inside the pairwise call.
@@ -108,6 +123,11 @@ def main() -> None:
         "threads": 1,
         "pairwise_decisions_per_s_cpu": BATCH / med["pairwise"]["cpu"],
         "pairwise_decisions_per_s_wall": BATCH / med["pairwise"]["wall"],
+        "deepset_decisions_per_s_cpu": BATCH / med["deepset"]["cpu"],
+        "deepset_decisions_per_s_wall": BATCH / med["deepset"]["wall"],
+        "flat_decisions_per_s_cpu": BATCH / med["flat"]["cpu"],
+        "flat_decisions_per_s_wall": BATCH / med["flat"]["wall"],
+        "deepset_meets_target": BATCH / med["deepset"]["cpu"] >= TARGET,
         "single_decisions_per_s_cpu": BATCH / med["single"]["cpu"],
         "single_decisions_per_s_wall": BATCH / med["single"]["wall"],
         "pairwise_call_ms_cpu": med["pairwise"]["cpu"] * 1e3,

@@ -9,7 +9,7 @@ The agent is the design :mod:`pipelines.crowd_designs` chose on the tuning seeds
 pedestrians (the environment's crowd, CrowdNav's circle crossing around the robot's path) at the chosen settings
 (dt = 0.2 s, the horizon label, lambda_v from -500 to 200; 40 cycles x 256 episodes x 100 training steps). Per
 held-out seed ``0 .. --seeds - 1`` an aware session and an unaware one (lambda_v = 0 throughout) are trained,
-each cached under ``--cache`` by its configuration and the hash of :data:`CODE_FILES`. Then, on the same episodes
+each cached under ``--cache`` by its configuration and the hash of :data:`SESSION_FILES`. Then, on the same episodes
 for both models (env seed ``20000 + seed``, ``--episodes`` per condition):
 
 - **Crowd Table 1 and collisions** (:data:`CONDITIONS`): clean observations; the paper's four conditions on every
@@ -53,7 +53,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipelines.crowd_designs import CODE_FILES as DESIGN_CODE_FILES
 from pipelines.crowd_designs import (
     LAMBDA_END,
     GoalSeeker,
@@ -62,6 +61,7 @@ from pipelines.crowd_designs import (
     estimator_config,
     train_config,
 )
+from pipelines.planning.config import ROOT
 from safenav.agent.crowdnav_agent import EnsembleRobot
 from safenav.agent.estimator import load_estimator, save_estimator
 from safenav.agent.estimators.deepset import DeepSetEnsemble
@@ -95,17 +95,14 @@ SHIFTS: dict[str, tuple[str, ...]] = {
 CROWDNAV_SCENARIOS = ("circle_crossing", "circle_crossing_visible", "square_crossing", "square_crossing_visible")
 CROWDNAV_SIZES = (5, 10)
 BASELINES = ("goal_seeker", "orca", "ga3c")
-CODE_FILES = (
-    "pipelines/crowd_study.py",
+#: What a session's weights depend on: the whole library and the settings of pipelines.crowd_designs (a session's
+#: cache key hashes these, so a change of the evaluation or the tables trains nothing again).
+SESSION_FILES = (
     "pipelines/crowd_designs.py",
-    "pipelines/reporting/statistics.py",
-    "safenav/agent/crowdnav_agent.py",
-    "safenav/agent/robot_policies.py",
-    "safenav/env/crowdnav.py",
-    "safenav/env/crowd_metrics.py",
-    "safenav/env/ga3c.py",
-    *(f for f in DESIGN_CODE_FILES if f != "pipelines/crowd_designs.py"),
+    *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "safenav").rglob("*.py")),
 )
+#: What the study's numbers depend on (its job code, in provenance.json and the tables).
+CODE_FILES = ("pipelines/crowd_study.py", "pipelines/reporting/statistics.py", *SESSION_FILES)
 
 #: The crowd plan, fixed before the held-out run (PLAN.md renders it). A claim's statistic is per seed; its
 #: test is the one-sided sign-flip test of the mean (exact), "similar" claims by TOST within the margin;
@@ -158,10 +155,10 @@ SIGN_FLIP = {"exact_up_to": 40, "n_resamples": 200_000, "seed": 2019}
 
 
 # -- training, cached ---------------------------------------------------------------------------------------
-def code_hash() -> str:
+def code_hash(files: tuple[str, ...] = CODE_FILES) -> str:
     from pipelines.reporting.provenance import files_version  # deferred: loads every job kind
 
-    return files_version(CODE_FILES)
+    return files_version(files)
 
 
 def session_key(seed: int, model: str, code: str) -> str:
@@ -170,28 +167,24 @@ def session_key(seed: int, model: str, code: str) -> str:
 
 
 def trained(seed: int, model: str, cache: Path, code: str, size: tuple[int, int, int]) -> dict[str, Any]:
-    """The session's estimator bytes and summary, from the cache or trained now (one thread)."""
+    """The session's estimator (the bytes of :func:`~safenav.agent.estimator.save_estimator`) and summary, from the
+    cache (``<key>.pt`` and ``<key>.json``) or trained now (one thread). ``code`` hashes :data:`SESSION_FILES`."""
     torch.set_num_threads(1)
-    path = cache / f"{session_key(seed, model, code)}-{'x'.join(map(str, size))}.pt"
-    if path.is_file():
-        entry = torch.load(path, weights_only=False)
-        return {**entry, "cached": True}
+    stem = cache / f"{session_key(seed, model, code)}-{'x'.join(map(str, size))}"
+    weights, summary = stem.with_suffix(".pt"), stem.with_suffix(".json")
+    if weights.is_file() and summary.is_file():
+        return {**json.loads(summary.read_text()), "estimator": weights.read_bytes(), "cached": True}
     started = time.perf_counter()
     result = train_session(seed, env_config(CROWD), estimator_config(DESIGN, CROWD), train_config(model, *size))
     buffer = io.BytesIO()
     save_estimator(result.ensemble, buffer)
-    entry = {
-        "seed": seed,
-        "model": model,
-        "estimator": buffer.getvalue(),
-        "seconds": time.perf_counter() - started,
-        "last_cycle": result.cycles[-1],
-    }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    torch.save(entry, tmp)
-    os.replace(tmp, path)
-    return {**entry, "cached": False}
+    entry = {"seed": seed, "model": model, "seconds": time.perf_counter() - started, "last_cycle": result.cycles[-1]}
+    cache.mkdir(parents=True, exist_ok=True)
+    for path, data in ((weights, buffer.getvalue()), (summary, json.dumps(entry).encode())):
+        tmp = path.with_suffix(f"{path.suffix}.tmp{os.getpid()}")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)  # the summary last: a key with both files is a finished session
+    return {**entry, "estimator": buffer.getvalue(), "cached": False}
 
 
 def estimator_for(entry: dict[str, Any], humans: int = CROWD) -> DeepSetEnsemble:
@@ -385,7 +378,7 @@ def judge(rows: list[dict]) -> list[dict[str, Any]]:
         p = math.nan
         if len(d) >= PLAN["min_seeds"]:
             if claim["alternative"] == "equivalent":
-                p = tost(d, claim["margin"], PLAN["alpha"], **SIGN_FLIP).p
+                p = tost(d, claim["margin"], PLAN["alpha"], **SIGN_FLIP).pvalue
             else:
                 p = sign_flip_test(d, claim["alternative"], **SIGN_FLIP)
         ci = bootstrap_ci(d, n_resamples=10_000, seed=2019) if len(d) >= 2 and np.ptp(d) > 0 else (math.nan, math.nan)
@@ -762,7 +755,7 @@ def main(argv: list[str] | None = None) -> Path:
     from pipelines.reporting import provenance as prov
     from pipelines.running.progress import shell_command
 
-    checkout, code = prov.Provenance.of_checkout(), code_hash()
+    checkout, code, session_code = prov.Provenance.of_checkout(), code_hash(), code_hash(SESSION_FILES)
     provenance = prov.Provenance(checkout.commit, checkout.dirty, {EXPERIMENT: code})
     command = shell_command("pipelines.crowd_study", args_list)
     started = time.perf_counter()
@@ -773,7 +766,9 @@ def main(argv: list[str] | None = None) -> Path:
         f"{len(seeds)} evaluations on {args.jobs} workers",
         flush=True,
     )
-    entries = Parallel(n_jobs=args.jobs, verbose=5)(delayed(trained)(s, m, args.cache, code, size) for s, m in tasks)
+    entries = Parallel(n_jobs=args.jobs, verbose=5)(
+        delayed(trained)(s, m, args.cache, session_code, size) for s, m in tasks
+    )
     by_key = {(e["seed"], e["model"]): e for e in entries}
     evaluations = Parallel(n_jobs=args.jobs, verbose=5)(
         [delayed(evaluate_seed)(s, {m: by_key[s, m] for m in MODELS}, args.episodes, args.cases) for s in seeds]

@@ -133,3 +133,29 @@ def test_the_smoke_study_writes_its_tables_figures_and_provenance(tmp_path, monk
     # A second run trains nothing: the sessions come from the cache.
     crowd_study.main(argv)
     assert json.loads((out / prov.FILE).read_text())["studies"]["crowd_study"]["computed"] == 0
+
+
+def test_the_plan_judges_every_claim_at_the_plans_seed_count():
+    """Twelve seeds where the aware model's variance rises under every condition and it collides less: the rises
+    and "fewer" claims pass, and "similar" is judged by TOST (equal rates: passes)."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for seed in range(crowd_study.PLAN["held_out_seeds"]):
+        for test in crowd_study.CONDITIONS:
+            var = 0.02 if test == "clean" else 0.04 + 0.01 * rng.random()
+            aware, unaware = (0.05, 0.05) if test in ("clean", "dropped") else (0.02, 0.10 + 0.02 * rng.random())
+            for model, collision in (("aware", aware), ("unaware", unaware)):
+                rows.append(
+                    {
+                        "seed": seed,
+                        "model": model,
+                        "test": test,
+                        "uncertainty_sum_var": var,
+                        "collision_rate": collision,
+                    }
+                )
+    judged = crowd_study.judge(rows)
+    assert [j["id"] for j in judged] == [c["id"] for c in crowd_study.PLAN["claims"]]
+    assert all(j["n"] == 12 and j["verdict"] == "PASS" for j in judged), [(j["id"], j["verdict"]) for j in judged]
+    few = crowd_study.judge([r for r in rows if r["seed"] < crowd_study.PLAN["min_seeds"] - 1])
+    assert {j["verdict"] for j in few} == {"no verdict"}
