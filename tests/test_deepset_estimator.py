@@ -159,3 +159,7 @@ def test_the_sweep_refuses_an_estimator_its_job_code_does_not_hash():
         match=r"model\.estimator=deepset: the sweep's job code does not hash.*valid: \['lstm', 'pairwise'\]",
     ):
         build_job(compose_config(["model.estimator=deepset", "+scenario=clean"]))
+    with pytest.raises(ConfigError, match=r"does not hash the estimator module safenav\.agent\.estimators\.deepset"):
+        build_job(
+            compose_config(["model.estimator=safenav.agent.estimators.deepset:DeepSetEnsemble", "+scenario=clean"])
+        )

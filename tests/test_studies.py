@@ -12,6 +12,8 @@ from conftest import store_args
 
 from pipelines import kinds, reproduce, sweep
 from pipelines.planning.config import ConfigError, build_job, compose_config
+from pipelines.planning.estimators import SWEEP_ESTIMATORS
+from safenav.agent.estimator import estimator_names
 from safenav.env.environment import PedestrianAvoidanceVectorEnv
 
 
@@ -167,9 +169,13 @@ print(json.dumps(loaded))
 
     # Everything loaded up to the end of the training (planning included) is the training's code.
     # Everything loaded before a kind ran is the code of the kinds before it, all of which hash LIBRARY.
-    assert names(loaded["session"]["all"]) <= set(kinds.get("session").library)
+    # The one exception: safenav.agent.estimator.estimator_spec imports every named estimator to find the
+    # name of one, so a named estimator the sweep does not run (not in SWEEP_ESTIMATORS, refused by the
+    # planning) is imported for that lookup alone, and none of its code runs in a job.
+    looked_up = {f"agent/estimators/{n}" for n in estimator_names() if n not in SWEEP_ESTIMATORS}
+    assert names(loaded["session"]["all"]) <= set(kinds.get("session").library) | looked_up
     for kind, found in loaded.items():
-        assert names(found["new"]) <= set(kinds.get(kind).library), (kind, found["new"])
+        assert names(found["new"]) <= set(kinds.get(kind).library) | looked_up, (kind, found["new"])
     # The check sees the imports it is meant to see.
     assert {"training", "agent/ensemble", "env/sim"} <= names(loaded["session"]["all"])
     assert "env/render" in names(loaded["evaluate"]["new"]) and "battery" in names(loaded["battery"]["new"])

@@ -63,9 +63,16 @@ def own_defaults(cls: type) -> dict[str, Any]:
     return {f.name: _listed(f.default if f.default is not MISSING else f.default_factory()) for f in own}
 
 
+def sweep_estimator_names() -> list[str]:
+    """The named estimators the sweep runs (:data:`SWEEP_ESTIMATORS`): only these are imported and composed, so
+    planning loads no estimator module that the job code does not hash."""
+    return [name for name in estimator_names() if name in SWEEP_ESTIMATORS]
+
+
 def estimator_defaults() -> dict[str, Any]:
-    """``model.estimator`` (the library's default estimator) and ``model.<name>`` for every named estimator."""
-    names = estimator_names()
+    """``model.estimator`` (the library's default estimator) and ``model.<name>`` for every estimator the sweep
+    runs."""
+    names = sweep_estimator_names()
     taken = sorted(set(names) & set(MODEL_KEYS))
     if taken:
         raise ValueError(
@@ -73,6 +80,19 @@ def estimator_defaults() -> dict[str, Any]:
             f"node {list(MODEL_KEYS)}; rename them"
         )
     return {"estimator": DEFAULT_ESTIMATOR, **{name: own_defaults(find_estimator(name)) for name in names}}
+
+
+def _unhashed_module(spec: Any) -> str | None:
+    """The module of ``safenav/agent/estimators/`` that ``spec`` names (by name or path) when the sweep's job code
+    does not hash it, found without importing it; else None."""
+    if not isinstance(spec, str):
+        return None
+    if ":" not in spec:
+        known = spec in estimator_names() and spec not in SWEEP_ESTIMATORS
+        return f"{ESTIMATOR_PACKAGE}.{spec}" if known else None
+    module = spec.partition(":")[0]
+    package, _, stem = module.rpartition(".")
+    return module if package == ESTIMATOR_PACKAGE and stem not in SWEEP_ESTIMATORS else None
 
 
 def estimator_config(model: dict[str, Any]) -> EstimatorConfig:
@@ -83,17 +103,17 @@ def estimator_config(model: dict[str, Any]) -> EstimatorConfig:
     estimator changed from their defaults (they would be ignored).
     """
     spec = model.get("estimator")
-    cls = find_estimator(spec)
-    name = estimator_spec(cls)
-    package, _, module = cls.__module__.rpartition(".")
-    if package == ESTIMATOR_PACKAGE and module not in SWEEP_ESTIMATORS:
+    unhashed = _unhashed_module(spec)
+    if unhashed is not None:
         runnable = [n for n in SWEEP_ESTIMATORS if not n.startswith("_")]
         raise ValueError(
-            f"model.estimator={spec}: the sweep's job code does not hash the estimator module {cls.__module__}, so "
+            f"model.estimator={spec}: the sweep's job code does not hash the estimator module {unhashed}, so "
             f"its cache could not tell its versions apart; valid: {runnable} (or a class outside safenav as "
             "package.module:Class). pipelines.planning.estimators.SWEEP_ESTIMATORS says how one joins them"
         )
-    for other in estimator_names():
+    cls = find_estimator(spec)
+    name = estimator_spec(cls)
+    for other in sweep_estimator_names():
         defaults = own_defaults(find_estimator(other))
         changed = {k: v for k, v in (model.get(other) or {}).items() if defaults.get(k, v) != v}
         if other != name and changed:
