@@ -56,6 +56,7 @@ import torch
 from pipelines.crowd_designs import (
     LAMBDA_END,
     GoalSeeker,
+    _positive,
     corrupt_crowd_episodes,
     env_config,
     estimator_config,
@@ -75,6 +76,8 @@ from safenav.env.sim import SLOT_WIDTH, obs_dim
 from safenav.training import EpisodeBatch, rollout, train_session
 
 EXPERIMENT = "crowd_study"
+#: The first tuning seed (pipelines.crowd_designs): held-out seeds stay below it.
+TUNING_START = 100
 DESIGN = "deepset"
 CROWD = 5
 MODELS = ("aware", "unaware")
@@ -208,7 +211,10 @@ def corrupt_nearest(obs: np.ndarray, corruption: ObservationCorruption, rng: np.
 
 
 class NearestCorrupted:
-    """An agent whose observations have the nearest pedestrian's slot corrupted (the env stays clean)."""
+    """An agent whose observations have the nearest pedestrian's slot corrupted (the env stays clean).
+
+    Each step draws the corruption of every episode, running or not, so episode i's draws at step t are the same
+    for every agent that meets those episodes (the aware and unaware models stay paired draw for draw)."""
 
     def __init__(self, agent: EnsembleAgent, corruption: ObservationCorruption, seed: int) -> None:
         self.agent, self.weights, self.corruption = agent, agent.weights, corruption
@@ -219,7 +225,10 @@ class NearestCorrupted:
         self.agent.reset(rows)
 
     def act(self, obs, rows=None):
-        self._seen = corrupt_nearest(obs, self.corruption, self.rng)
+        every = np.zeros((self.agent.history.shape[0], obs.shape[1]), dtype=np.float32)
+        picked = slice(None) if rows is None else rows
+        every[picked] = obs
+        self._seen = corrupt_nearest(every, self.corruption, self.rng)[picked]
         return self.agent.act(self._seen, rows)
 
     def record(self, obs, actions, rows=None) -> None:
@@ -354,6 +363,8 @@ def per_seed(rows: list[dict], model: str, test: str, key: str) -> dict[int, flo
 
 
 def claim_statistic(claim: dict, rows: list[dict]) -> np.ndarray:
+    """The claim's per-seed statistic over the seeds with both sides (a log ratio needs both variances > 0;
+    ``n`` in claims.md counts the seeds kept)."""
     cid = claim["id"]
     if cid.startswith("rise_"):
         test = cid.removeprefix("rise_")
@@ -631,16 +642,6 @@ def draw_crossing(entries: dict[str, dict], path: Path, title: str, case: int = 
 
 
 # -- the command -------------------------------------------------------------------------------------------
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
-
-
 #: budget -> the study's size: held-out seeds, evaluation episodes, CrowdNav cases, session size. ``paper`` is the
 #: plan's (written to results/crowd); the others are quick looks, written to results/<budget>/crowd.
 BUDGETS: dict[str, dict[str, Any]] = {
@@ -729,7 +730,20 @@ def main(argv: list[str] | None = None) -> Path:
     if args.out is None:
         args.out = Path("results/crowd") if args.budget == "paper" else Path("results") / args.budget / "crowd"
     size = _size(args.size, p)
-    from pipelines.planning.config import ConfigError, check_output_location
+    if args.seeds > TUNING_START:
+        p.error(
+            f"--seeds {args.seeds} would take tuning seeds ({TUNING_START} and up) into the held-out set; at most {TUNING_START}"
+        )
+    custom = [k for k in BUDGETS["paper"] if str(getattr(args, k)) != str(BUDGETS["paper"][k])]
+    if args.budget == "paper" and custom and args.out.resolve() == (ROOT / "results" / "crowd").resolve():
+        p.error(
+            f"results/crowd holds the plan's run ({BUDGETS['paper']}); a paper-budget run with other sizes "
+            f"({', '.join(f'--{k}' for k in custom)}) goes to another folder: give --out"
+        )
+    from omegaconf import OmegaConf
+
+    from pipelines.crowd_baselines import tracking_uri
+    from pipelines.planning.config import ConfigError, check_output_location, check_tracking_uri
 
     for where, what in ((args.out, "results folder"), (args.cache, "cache folder")):
         try:
@@ -738,10 +752,23 @@ def main(argv: list[str] | None = None) -> Path:
             p.error(str(err))
         if where.exists() and not where.is_dir():
             p.error(f"{where} is a file; give a folder")
-    args.out.mkdir(parents=True, exist_ok=True)
+    plan = plan_markdown()
+    committed = args.out / "PLAN.md"
+    if not args.plan and committed.is_file() and committed.read_text() != plan:
+        p.error(
+            f"{committed} differs from the plan in pipelines.crowd_study.PLAN: the plan is fixed before a run "
+            "judges by it; restore it, or write the new plan (--plan) and commit it before a run"
+        )
+    uri = None if args.no_mlflow else tracking_uri()
+    if uri is not None:
+        try:
+            check_tracking_uri(OmegaConf.create({"tracking": {"uri": uri}}))
+        except ConfigError as err:
+            p.error(str(err))
     if args.plan:
-        (args.out / "PLAN.md").write_text(plan_markdown())
-        print(f"wrote {args.out / 'PLAN.md'}")
+        args.out.mkdir(parents=True, exist_ok=True)
+        committed.write_text(plan)
+        print(f"wrote {committed}")
         return args.out
     from safenav.agent.robot_policies import make_robot_policy
 
@@ -751,7 +778,6 @@ def main(argv: list[str] | None = None) -> Path:
         p.error(str(err))
     from joblib import Parallel, delayed
 
-    from pipelines.crowd_baselines import tracking_uri
     from pipelines.reporting import provenance as prov
     from pipelines.running.progress import shell_command
 
@@ -781,7 +807,8 @@ def main(argv: list[str] | None = None) -> Path:
     per_seed_crowdnav = [r for e in evaluations for r in e["crowdnav"]]
     crowdnav = per_seed_crowdnav + pooled(per_seed_crowdnav) + baselines
     collisions = [e["collisions"] for e in evaluations]
-    out, text = args.out, provenance.text()
+    out, text = args.out.parent / f".{args.out.name}.partial-{os.getpid()}", provenance.text()
+    out.mkdir(parents=True, exist_ok=True)  # every file is written here first, then moved in at once
     columns = provenance.columns()
     write_csv(out / "runs.csv", rows, columns)
     write_csv(out / "detection.csv", detection, columns)
@@ -791,7 +818,7 @@ def main(argv: list[str] | None = None) -> Path:
         [{"seed": e["seed"], "model": e["model"], "seconds": e["seconds"], **e["last_cycle"]} for e in entries],
         columns,
     )
-    (out / "PLAN.md").write_text(plan_markdown())
+    (out / "PLAN.md").write_text(plan)
     judged = judge(rows)
     (out / "claims.md").write_text(claims_markdown(judged, text))
     (out / "table1.md").write_text(table1_markdown(rows, detection, collisions, text, len(seeds), args.episodes))
@@ -804,7 +831,6 @@ def main(argv: list[str] | None = None) -> Path:
         out / "crossing.png",
         f"CrowdNav circle crossing (visible), case 0; seed 0's models; {provenance.text('')}",
     )
-    uri = None if args.no_mlflow else tracking_uri()
     tags = {"commit": provenance.short_commit, "code_hash": provenance.code_hash, "crowd.code_version": code}
     runs = log_mlflow(uri, rows, crowdnav, tags) if uri else {}
     header = prov.run_header(provenance, command, "crowd", args_list, wall, uri or "none")
@@ -824,6 +850,11 @@ def main(argv: list[str] | None = None) -> Path:
         "computed": sum(not e["cached"] for e in entries),
         "wall_time_s": round(wall, 1),
     }
+    args.out.mkdir(parents=True, exist_ok=True)
+    for written in sorted(out.iterdir()):
+        os.replace(written, args.out / written.name)
+    out.rmdir()
+    out = args.out
     prov.write_entry(out.resolve(), header, EXPERIMENT, entry)
     passed = sum(j["verdict"] == "PASS" for j in judged)
     print(f"wrote {out}: {passed} of {len(judged)} claims pass ({provenance.text('')}), {wall / 60:.1f} min")

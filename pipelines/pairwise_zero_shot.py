@@ -29,12 +29,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import yaml
 
+from pipelines.crowd_designs import GoalSeeker
 from pipelines.planning.config import ROOT
-from safenav.agent.baselines import goal_seeking_action
 from safenav.agent.estimators.pairwise import PairwiseEstimator
 from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
@@ -44,24 +43,6 @@ from safenav.training import EpisodeBatch, TrainConfig, rollout, train_session
 AGENTS = ("aware", "unaware", "goal_seeker")
 COLUMNS = ("pedestrian", "num_pedestrians", "agent", "collision_rate", "goal_rate", "timeout_rate")
 COLUMNS += ("time_to_goal", "uncertainty_sum_var", "episodes")
-
-
-class GoalSeeker:
-    """The goal-seeker driving, with the estimator's cost computed on its steps (for the variance)."""
-
-    def __init__(self, agent: EnsembleAgent) -> None:
-        self.agent = agent
-        self.weights = agent.weights
-
-    def reset(self, rows=None) -> None:
-        self.agent.reset(rows)
-
-    def act(self, obs: np.ndarray, rows=None):
-        _, diagnostics = self.agent.act(obs, rows)
-        return goal_seeking_action(obs), diagnostics
-
-    def record(self, obs: np.ndarray, actions: np.ndarray, rows=None) -> None:
-        self.agent.record(obs, actions, rows)
 
 
 def evaluate(base, env: EnvConfig, agent_name: str, episodes: int, seed: int, lambda_var: float) -> EpisodeBatch:

@@ -86,6 +86,7 @@ def test_a_folder_keeps_every_commands_entry(tmp_path):
         (["--size", "2x8"], "--size must be three integers >= 1 as CYCLESxEPISODESxSTEPS (e.g. 40x256x100), got '2x8'"),
         (["--seeds", "0"], "must be an integer >= 1, got '0'"),
         (["--budget", "huge"], "argument --budget: invalid choice: 'huge'"),
+        (["--seeds", "101"], "--seeds 101 would take tuning seeds (100 and up) into the held-out set; at most 100"),
     ],
 )
 def test_bad_arguments_are_refused_naming_the_value(argv, message, tmp_path, capsys):
@@ -93,6 +94,28 @@ def test_bad_arguments_are_refused_naming_the_value(argv, message, tmp_path, cap
         crowd_study.main([*argv, "--out", str(tmp_path / "out"), "--cache", str(tmp_path / "cache")])
     assert exit_info.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_a_run_that_would_spoil_the_committed_folder_is_refused_before_it_writes(tmp_path, capsys, monkeypatch):
+    committed = {p.name: p.read_bytes() for p in (crowd_study.ROOT / "results" / "crowd").iterdir()}
+    with pytest.raises(SystemExit) as exit_info:  # other sizes into the plan's folder
+        crowd_study.main(["--episodes", "10", "--cache", str(tmp_path / "cache")])
+    assert exit_info.value.code == 2 and "goes to another folder: give --out" in capsys.readouterr().err
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "PLAN.md").write_text("an older plan\n")
+    with pytest.raises(SystemExit) as exit_info:  # a plan that is not the code's
+        crowd_study.main(["--budget", "smoke", "--out", str(out), "--cache", str(tmp_path / "cache")])
+    assert (
+        exit_info.value.code == 2 and "differs from the plan in pipelines.crowd_study.PLAN" in capsys.readouterr().err
+    )
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "bogus://nowhere")
+    with pytest.raises(SystemExit) as exit_info:  # a tracking store it cannot log to, found before any work
+        crowd_study.main(["--budget", "smoke", "--out", str(tmp_path / "other"), "--cache", str(tmp_path / "cache")])
+    assert exit_info.value.code == 2 and "bogus://nowhere" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists() and not (tmp_path / "cache").exists()
+    assert [p.name for p in out.iterdir()] == ["PLAN.md"]
+    assert {p.name: p.read_bytes() for p in (crowd_study.ROOT / "results" / "crowd").iterdir()} == committed
 
 
 def test_the_smoke_study_writes_its_tables_figures_and_provenance(tmp_path, monkeypatch):
@@ -135,27 +158,40 @@ def test_the_smoke_study_writes_its_tables_figures_and_provenance(tmp_path, monk
     assert json.loads((out / prov.FILE).read_text())["studies"]["crowd_study"]["computed"] == 0
 
 
-def test_the_plan_judges_every_claim_at_the_plans_seed_count():
-    """Twelve seeds where the aware model's variance rises under every condition and it collides less: the rises
-    and "fewer" claims pass, and "similar" is judged by TOST (equal rates: passes)."""
+def synthetic_rows(aware_rises: bool, aware_safer: bool) -> list[dict]:
+    """Twelve seeds of rows. The aware model's variance rises under every condition (or stays flat), the
+    unaware one's never does; aware collides less than unaware (or more) except on clean and dropped, equal."""
     rng = np.random.default_rng(0)
     rows = []
     for seed in range(crowd_study.PLAN["held_out_seeds"]):
         for test in crowd_study.CONDITIONS:
-            var = 0.02 if test == "clean" else 0.04 + 0.01 * rng.random()
-            aware, unaware = (0.05, 0.05) if test in ("clean", "dropped") else (0.02, 0.10 + 0.02 * rng.random())
-            for model, collision in (("aware", aware), ("unaware", unaware)):
-                rows.append(
-                    {
-                        "seed": seed,
-                        "model": model,
-                        "test": test,
-                        "uncertainty_sum_var": var,
-                        "collision_rate": collision,
-                    }
-                )
-    judged = crowd_study.judge(rows)
+            rise = test != "clean" and aware_rises
+            variance = {"aware": (0.04 + 0.01 * rng.random()) if rise else 0.02, "unaware": 0.02}
+            harder = 0.10 + 0.02 * rng.random()
+            if test in ("clean", "dropped"):
+                collision = {"aware": 0.05, "unaware": 0.05}
+            else:
+                collision = {"aware": 0.02, "unaware": harder} if aware_safer else {"aware": harder, "unaware": 0.02}
+            for model in crowd_study.MODELS:
+                row = {"uncertainty_sum_var": variance[model], "collision_rate": collision[model]}
+                rows.append({"seed": seed, "model": model, "test": test, **row})
+    return rows
+
+
+def test_the_plan_judges_every_claim_at_the_plans_seed_count():
+    judged = crowd_study.judge(synthetic_rows(aware_rises=True, aware_safer=True))
     assert [j["id"] for j in judged] == [c["id"] for c in crowd_study.PLAN["claims"]]
     assert all(j["n"] == 12 and j["verdict"] == "PASS" for j in judged), [(j["id"], j["verdict"]) for j in judged]
+    # The rises read the aware model: flat aware variances fail them, though the unaware rows are the same.
+    # Aware colliding more fails every "fewer" claim; the "similar" ones still pass.
+    judged = {j["id"]: j["verdict"] for j in crowd_study.judge(synthetic_rows(aware_rises=False, aware_safer=False))}
+    assert {v for k, v in judged.items() if k.startswith(("rise_", "fewer_"))} == {"FAIL"}
+    assert judged["similar_clean"] == judged["similar_dropped"] == "PASS"
+    # A difference beyond the margin fails "similar".
+    rows = synthetic_rows(aware_rises=True, aware_safer=True)
+    for row in rows:
+        if row["test"] == "clean" and row["model"] == "aware":
+            row["collision_rate"] = 0.15
+    assert {j["id"]: j["verdict"] for j in crowd_study.judge(rows)}["similar_clean"] == "FAIL"
     few = crowd_study.judge([r for r in rows if r["seed"] < crowd_study.PLAN["min_seeds"] - 1])
     assert {j["verdict"] for j in few} == {"no verdict"}

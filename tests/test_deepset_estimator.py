@@ -15,7 +15,7 @@ from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
 from safenav.env.primitives import NUM_PRIMITIVES
 from safenav.env.sim import SLOT_WIDTH, EnvConfig, obs_dim
-from safenav.training import TrainConfig, rollout, train_session
+from safenav.training import Session, TrainConfig, rollout, train_session
 
 N, HISTORY, BATCH = 4, 4, 6
 
@@ -117,12 +117,18 @@ def test_training_reaches_the_encoder_and_a_crowd_session_learns():
     est.sequence_logits(x, torch.ones(2, 8, HISTORY + 1, dtype=torch.bool)).sum().backward()
     assert est.encoder_weight1.grad.abs().sum() > 0 and est.encoder_weight2.grad.abs().sum() > 0
     env = EnvConfig(num_pedestrians=5, pedestrian="labrvo", dt=0.2)
-    result = train_session(3, env, config, TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=3))
-    assert len(result.cycles) == 2 and all(np.isfinite(c["loss"]) for c in result.cycles)
-    again = train_session(3, env, config, TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=3))
-    np.testing.assert_equal(again.cycles, result.cycles)  # same seed, same numbers (NaN times included)
-    trained = result.ensemble.state_dict()
-    assert any(not torch.equal(trained[k], v) for k, v in est.state_dict().items())
+    train = TrainConfig(num_cycles=2, episodes_per_cycle=8, train_steps_per_cycle=3)
+    session = Session(3, env, config, train)
+    initial = {k: v.clone() for k, v in session.ensemble.state_dict().items()}
+    while not session.finished:
+        session.run_cycle()
+    assert len(session.cycles) == 2 and all(np.isfinite(c["loss"]) for c in session.cycles)
+    trained = session.ensemble.state_dict()
+    for name in ("encoder_weight1", "encoder_weight2", "lstm.weight_ih", "lstm.head_weight"):
+        assert not torch.equal(trained[name], initial[name]), name  # the encoder trains with the LSTM
+    again = train_session(3, env, config, train)
+    np.testing.assert_equal(again.cycles, session.cycles)  # same seed, same numbers (NaN times included)
+    assert all(torch.equal(again.ensemble.state_dict()[k], v) for k, v in trained.items())
 
 
 def test_save_load_and_the_agent_drive_a_crowd():
@@ -163,3 +169,6 @@ def test_the_sweep_refuses_an_estimator_its_job_code_does_not_hash():
         build_job(
             compose_config(["model.estimator=safenav.agent.estimators.deepset:DeepSetEnsemble", "+scenario=clean"])
         )
+    # Found through another module that imports it: refused by the class's own module.
+    with pytest.raises(ConfigError, match=r"does not hash the estimator module safenav\.agent\.estimators\.deepset"):
+        build_job(compose_config(["model.estimator=pipelines.crowd_study:DeepSetEnsemble", "+scenario=clean"]))

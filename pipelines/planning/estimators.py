@@ -95,6 +95,17 @@ def _unhashed_module(spec: Any) -> str | None:
     return module if package == ESTIMATOR_PACKAGE and stem not in SWEEP_ESTIMATORS else None
 
 
+def _refuse_unhashed(spec: Any, module: str | None) -> None:
+    if module is None:
+        return
+    runnable = [n for n in SWEEP_ESTIMATORS if not n.startswith("_")]
+    raise ValueError(
+        f"model.estimator={spec}: the sweep's job code does not hash the estimator module {module}, so "
+        f"its cache could not tell its versions apart; valid: {runnable} (or a class outside safenav as "
+        "package.module:Class). pipelines.planning.estimators.SWEEP_ESTIMATORS says how one joins them"
+    )
+
+
 def estimator_config(model: dict[str, Any]) -> EstimatorConfig:
     """The config of the estimator ``model["estimator"]`` names: the shared settings ``model["ensemble"]`` and its
     own ``model[<its name>]``.
@@ -103,15 +114,11 @@ def estimator_config(model: dict[str, Any]) -> EstimatorConfig:
     estimator changed from their defaults (they would be ignored).
     """
     spec = model.get("estimator")
-    unhashed = _unhashed_module(spec)
-    if unhashed is not None:
-        runnable = [n for n in SWEEP_ESTIMATORS if not n.startswith("_")]
-        raise ValueError(
-            f"model.estimator={spec}: the sweep's job code does not hash the estimator module {unhashed}, so "
-            f"its cache could not tell its versions apart; valid: {runnable} (or a class outside safenav as "
-            "package.module:Class). pipelines.planning.estimators.SWEEP_ESTIMATORS says how one joins them"
-        )
+    _refuse_unhashed(spec, _unhashed_module(spec))  # by its name, before its module is imported
     cls = find_estimator(spec)
+    package, _, stem = cls.__module__.rpartition(".")
+    if package == ESTIMATOR_PACKAGE and stem not in SWEEP_ESTIMATORS:  # found through another module's name
+        _refuse_unhashed(spec, cls.__module__)
     name = estimator_spec(cls)
     for other in sweep_estimator_names():
         defaults = own_defaults(find_estimator(other))
