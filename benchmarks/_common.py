@@ -86,3 +86,12 @@ def write(name: str, figures: dict[str, object]) -> Path:
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(figures, indent=2, sort_keys=True) + "\n")
     return path
+
+
+def publish(name: str, figures: dict[str, object]) -> Path:
+    """:func:`write` the figures, and print them with the file's path in the repository."""
+    path = write(name, figures)
+    for key, value in figures.items():
+        print(f"{key}: {value}")
+    print(f"wrote {path.relative_to(RESULTS.parents[1])}")
+    return path

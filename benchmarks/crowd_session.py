@@ -76,10 +76,7 @@ def main() -> None:
         "commit": _common.commit(),
         "versions": _common.versions("torch", "numpy", "numba"),
     }
-    path = _common.write("crowd_session", figures)
-    for key, value in figures.items():
-        print(f"{key}: {value}")
-    print(f"wrote {path.relative_to(_common.RESULTS.parents[1])}")
+    _common.publish("crowd_session", figures)
 
 
 if __name__ == "__main__":

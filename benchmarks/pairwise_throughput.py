@@ -143,10 +143,7 @@ def main() -> None:
         "commit": _common.commit(),
         "versions": _common.versions("torch", "numpy", "numba"),
     }
-    path = _common.write("pairwise", figures)
-    for key, value in figures.items():
-        print(f"{key}: {value}")
-    print(f"wrote {path.relative_to(_common.RESULTS.parents[1])}")
+    _common.publish("pairwise", figures)
 
 
 if __name__ == "__main__":
