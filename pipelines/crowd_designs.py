@@ -130,6 +130,20 @@ def run_session(seed: int, design: str, model: str, crowd: int, size: tuple[int,
     }
 
 
+def seeded_agent(
+    estimator, weights: CostWeights, episodes: int, seed: int, robot_speed: float, dt: float
+) -> EnsembleAgent:
+    """An agent for ``episodes`` parallel episodes, its dropout masks drawn from ``seed``."""
+    return EnsembleAgent(
+        estimator,
+        weights,
+        episodes,
+        robot_speed=robot_speed,
+        dt=dt,
+        generator=torch.Generator().manual_seed(seed),
+    )
+
+
 class GoalSeeker:
     """The goal-seeker driving; the estimator still judges its steps (for the variance column)."""
 
@@ -166,14 +180,7 @@ def evaluate(seed: int, design: str, sessions: dict[str, dict], crowd: int, epis
         estimator = crowd_estimator(session, crowd)
         for condition in CONDITIONS if model != "goal_seeker" else ("clean",):
             weights = CostWeights(LAMBDA_END if model != "unaware" else 0.0)
-            agent = EnsembleAgent(
-                estimator,
-                weights,
-                episodes,
-                robot_speed=env.robot_speed,
-                dt=env.dt,
-                generator=torch.Generator().manual_seed(env_seed),
-            )
+            agent = seeded_agent(estimator, weights, episodes, env_seed, env.robot_speed, env.dt)
             driver = GoalSeeker(agent) if model == "goal_seeker" else agent
             batch = rollout(driver, env, episodes, seed=env_seed, corruption=NOVEL_CONDITIONS[condition])
             batches[model, condition] = batch
@@ -255,6 +262,8 @@ def _seeds(text: str) -> list[int]:
     seeds = _list(text, None, "seeds", int)
     if any(s < 100 for s in seeds):
         raise argparse.ArgumentTypeError(f"tuning seeds are 100 and up (0-99 are held out), got {seeds}")
+    if len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"each seed once, got {seeds}")
     return seeds
 
 
@@ -280,8 +289,28 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--train-steps", type=_positive, default=100)
     p.add_argument("--episodes", type=_positive, default=200, help="evaluation episodes per condition")
     p.add_argument("--jobs", type=_positive, default=2, help="parallel workers (joblib)")
-    p.add_argument("--out", type=Path, default=Path("results/diagnosis/crowd"))
+    p.add_argument("--out", type=Path, default=None, help=f"results folder (default {COMMITTED_OUT})")
     return p
+
+
+#: The folder of the committed design choice, which only the run of the defaults writes.
+COMMITTED_OUT = Path("results/diagnosis/crowd")
+
+
+def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
+    """Refuse, before any work, a run that would overwrite the committed choice with other settings."""
+    changed = sorted(k for k, v in vars(args).items() if k not in ("out", "jobs") and v != p.get_default(k))
+    if args.out is None:
+        if changed:
+            name = changed[0]
+            p.error(
+                f"--{name.replace('_', '-')} {getattr(args, name)} differs from the committed design run "
+                f"({COMMITTED_OUT}), so it goes to another folder: give --out"
+            )
+        args.out = COMMITTED_OUT
+    if args.out.exists() and not args.out.is_dir():
+        p.error(f"--out {args.out} is a file, not a folder")
+    return args
 
 
 def paired(aware: np.ndarray, unaware: np.ndarray) -> tuple[int, int, float]:
@@ -319,13 +348,13 @@ def choose(detection: list[dict], rows: list[dict], designs: list[str]) -> tuple
 
 
 def main(argv: list[str] | None = None) -> Path:
-    args = parser().parse_args(argv)
+    p = parser()
+    args = check_args(p, p.parse_args(argv))
     from pipelines.reporting.provenance import files_version
     from pipelines.running.tracking import git_commit
 
     commit, code = git_commit(ignore=("results",)), files_version(CODE_FILES)
     size = (args.cycles, args.episodes_per_cycle, args.train_steps)
-    args.out.mkdir(parents=True, exist_ok=True)
     tasks = [(s, d, m) for s in args.seeds for d in args.designs for m in MODELS]
     print(f"{len(tasks)} sessions of {size[0]} x {size[1]} x {size[2]} on {args.jobs} workers", flush=True)
     started = time.perf_counter()
@@ -342,6 +371,7 @@ def main(argv: list[str] | None = None) -> Path:
     rows = [r for e in evaluations for r in e["rows"]]
     detection = [r for e in evaluations for r in e["detection"]]
     session_rows = [{k: v for k, v in r.items() if k not in ("state", "config")} for r in sessions]
+    args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "designs.csv", rows)
     write_csv(args.out / "detection.csv", detection)
     write_csv(args.out / "sessions.csv", session_rows)

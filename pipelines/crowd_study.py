@@ -60,6 +60,7 @@ from pipelines.crowd_designs import (
     corrupt_crowd_episodes,
     env_config,
     estimator_config,
+    seeded_agent,
     train_config,
 )
 from pipelines.planning.config import ROOT
@@ -237,14 +238,7 @@ class NearestCorrupted:
 
 def drive(estimator, model: str, env, episodes: int, seed: int, condition: str | None) -> EpisodeBatch:
     weights = CostWeights(LAMBDA_END if model == "aware" else 0.0)
-    agent = EnsembleAgent(
-        estimator,
-        weights,
-        episodes,
-        robot_speed=env.robot_speed,
-        dt=env.dt,
-        generator=torch.Generator().manual_seed(seed),
-    )
+    agent = seeded_agent(estimator, weights, episodes, seed, env.robot_speed, env.dt)
     if model == "goal_seeker":
         return rollout(GoalSeeker(agent), env, episodes, seed=seed)
     corruption, scope = CONDITIONS[condition or "clean"]
@@ -290,14 +284,8 @@ def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int
             wide = estimator_for(entries[model], humans)
             for name in CROWDNAV_SCENARIOS:
                 sc = dataclasses.replace(get_scenario(name), num_humans=humans)
-                agent = EnsembleAgent(
-                    wide,
-                    CostWeights(LAMBDA_END if model == "aware" else 0.0),
-                    cases,
-                    robot_speed=sc.robot_v_pref,
-                    dt=sc.dt,
-                    generator=torch.Generator().manual_seed(env_seed),
-                )
+                weights = CostWeights(LAMBDA_END if model == "aware" else 0.0)
+                agent = seeded_agent(wide, weights, cases, env_seed, sc.robot_v_pref, sc.dt)
                 run = run_cases(sc, EnsembleRobot(agent, model), cases)
                 metrics = summarize(run.records, sc.time_limit, sc.dt)
                 crowdnav.append(
@@ -610,14 +598,8 @@ def draw_crossing(entries: dict[str, dict], path: Path, title: str, case: int = 
     sc = get_scenario("circle_crossing_visible")
     robots = {}
     for model in MODELS:
-        agent = EnsembleAgent(
-            estimator_for(entries[model]),
-            CostWeights(LAMBDA_END if model == "aware" else 0.0),
-            1,
-            robot_speed=sc.robot_v_pref,
-            dt=sc.dt,
-            generator=torch.Generator().manual_seed(0),
-        )
+        weights = CostWeights(LAMBDA_END if model == "aware" else 0.0)
+        agent = seeded_agent(estimator_for(entries[model]), weights, 1, 0, sc.robot_v_pref, sc.dt)
         robots[model] = EnsembleRobot(agent, model)
     for name in BASELINES:
         robots[name] = make_robot_policy(name)

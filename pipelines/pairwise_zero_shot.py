@@ -32,11 +32,10 @@ from pathlib import Path
 import torch
 import yaml
 
-from pipelines.crowd_designs import GoalSeeker
+from pipelines.crowd_designs import GoalSeeker, seeded_agent
 from pipelines.planning.config import ROOT
 from safenav.agent.estimators.pairwise import PairwiseEstimator
 from safenav.agent.mpc import CostWeights
-from safenav.agent.policy import EnsembleAgent
 from safenav.env.sim import EnvConfig
 from safenav.training import EpisodeBatch, TrainConfig, rollout, train_session
 
@@ -50,14 +49,7 @@ def evaluate(base, env: EnvConfig, agent_name: str, episodes: int, seed: int, la
     estimator = base if n == 1 else PairwiseEstimator.wrap(base, n)
     weights = CostWeights(0.0 if agent_name == "unaware" else lambda_var)
     # One dropout stream per evaluation, the same for every agent: the agents differ by their weights only.
-    agent = EnsembleAgent(
-        estimator,
-        weights,
-        episodes,
-        robot_speed=env.robot_speed,
-        dt=env.dt,
-        generator=torch.Generator().manual_seed(seed),
-    )
+    agent = seeded_agent(estimator, weights, episodes, seed, env.robot_speed, env.dt)
     return rollout(GoalSeeker(agent) if agent_name == "goal_seeker" else agent, env, episodes, seed=seed)
 
 
