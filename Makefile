@@ -54,7 +54,7 @@ SEEDS ?=
 STUDIES ?=
 
 # reproduce checks its arguments (BUDGET, SEEDS) before it draws docs/episode.png or runs anything.
-reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about 2 h 20 min on 2 cores, then the crowd study: 22 min), results/<budget>/ otherwise
+reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about 2 h 20 min on 2 cores, then the crowd study: about 20 min), results/<budget>/ otherwise
 	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STUDIES),--studies $(STUDIES),--demo docs/episode.png)
 	$(if $(STUDIES)$(SEEDS),,$(BIN)/python -m pipelines.crowd_study --budget $(BUDGET))
 
