@@ -94,6 +94,10 @@ def _cases(text: str) -> int:
     return value
 
 
+#: The committed folder, which only a run of every case, scenario and default policy writes.
+COMMITTED_OUT = ROOT / "results" / "crowd"
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m pipelines.crowd_baselines", description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=_cases, default=500, help="test cases 0 .. N-1 of each scenario (default 500)")
@@ -240,6 +244,12 @@ def main(argv: list[str] | None = None) -> Path:
         p.error(str(err))
     if args.out.exists() and not args.out.is_dir():
         p.error(f"--out {str(args.out)!r} is a file; give a folder, e.g. results/crowd")
+    custom = [name for name in ("cases", "scenarios", "policies") if getattr(args, name) != p.get_default(name)]
+    if custom and args.out.resolve() == COMMITTED_OUT.resolve():
+        p.error(
+            f"results/crowd holds the baselines on every case, scenario and default policy; a run with other "
+            f"{', '.join(f'--{name}' for name in custom)} goes to another folder: give --out (e.g. results/smoke/crowd)"
+        )
     try:  # builds every policy now: missing GA3C weights are refused before any case runs
         policies = {name: make_robot_policy(name) for name in args.policies}
     except ValueError as err:

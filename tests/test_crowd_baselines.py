@@ -40,6 +40,18 @@ def test_an_out_that_is_a_file_is_refused(tmp_path, capsys, monkeypatch):
     assert "file" in capsys.readouterr().err
 
 
+def test_fewer_cases_may_not_overwrite_the_committed_baselines(capsys, monkeypatch):
+    monkeypatch.setattr(crowd_baselines, "run", lambda *a: pytest.fail("work started despite a bad argument"))
+    committed = {p.name: p.read_bytes() for p in crowd_baselines.COMMITTED_OUT.iterdir()}
+    for argv in (["--cases", "1"], ["--policies", "orca"], ["--cases", "3", "--out", "results/crowd"]):
+        with pytest.raises(SystemExit) as exit_info:
+            crowd_baselines.main([*argv, "--no-mlflow"])
+        err = capsys.readouterr().err
+        assert exit_info.value.code == 2 and "goes to another folder: give --out" in err, argv
+        assert f"--{argv[0].removeprefix('--')}" in err
+    assert {p.name: p.read_bytes() for p in crowd_baselines.COMMITTED_OUT.iterdir()} == committed
+
+
 def test_one_case_from_the_command_line(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     out = tmp_path / "crowd"
