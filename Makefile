@@ -57,6 +57,7 @@ STUDIES ?=
 reproduce: $(STAMP) $(GA3C_CONVERTED) ## Table 1, figures and claims: results/ at BUDGET=paper (about 2 h 20 min on 2 cores, then the crowd study: about 20 min), results/<budget>/ otherwise
 	$(BIN)/python -m pipelines.reproduce --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STUDIES),--studies $(STUDIES),--demo docs/episode.png)
 	$(if $(STUDIES)$(SEEDS),,$(BIN)/python -m pipelines.crowd_study --budget $(BUDGET))
+	$(if $(STUDIES)$(SEEDS),,$(BIN)/python -m pipelines.report --results $(if $(filter paper,$(BUDGET)),results,results/$(BUDGET)))
 
 status: $(STAMP) ## Each results folder of BUDGET: current, or stale with the kinds whose job code changed (computes nothing)
 	$(BIN)/python -m pipelines.reproduce --status --budget $(BUDGET) $(if $(SEEDS),--seeds $(SEEDS)) $(if $(STUDIES),--studies $(STUDIES))
@@ -67,11 +68,13 @@ report: $(STAMP) ## One self-contained page per study folder (results/*/report.h
 sweep-smoke: $(STAMP) ## The whole pipeline at the smoke budget (2 models x 2 seeds x 5 scenarios; minutes)
 	$(BIN)/python -m pipelines.sweep budget=smoke +scenario=all seed=0,1 study=smoke
 
-# Test cases of each CrowdNav scenario (1 .. 500); CASES=1 runs one of each in seconds.
+# Test cases of each CrowdNav scenario (1 .. 500); CASES=1 runs one of each in seconds, into results/smoke/crowd
+# (results/crowd keeps the run of all 500).
 CASES ?= 500
+CROWD_OUT ?= $(if $(filter 500,$(CASES)),results/crowd,results/smoke/crowd)
 
 crowd-baselines: $(STAMP) $(GA3C_CONVERTED) ## Robot baselines on CrowdNav's CASES test cases: results/crowd/baselines.{md,csv}, MLflow
-	$(BIN)/python -m pipelines.crowd_baselines --cases $(CASES) --out results/crowd
+	$(BIN)/python -m pipelines.crowd_baselines --cases $(CASES) --out $(CROWD_OUT)
 
 ui: $(STAMP) ## Serve the MLflow UI for this project's store on http://127.0.0.1:5000
 	$(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlruns/mlflow.db --host 127.0.0.1 --port 5000
