@@ -220,9 +220,15 @@ def test_a_report_loads_every_image_without_an_error(browser, tmp_path):
     assert state["data-check"] == "ok", state
     browser.screenshot(tmp_path / "index.png")
     links = browser.evaluate("Array.from(document.querySelectorAll('a.open')).map(a => a.href)")
-    assert len(links) == len(report.study_folders(ROOT / "results", report.load_studies()))
+    assert len(links) == len(report.study_folders(ROOT / "results", report.all_studies()))
     state = _checked(browser, links[1])  # a relative link of the index, followed
     assert state["data-check"] == "ok", state
+    crowd = next(link for link in links if link.endswith("/crowd/report.html"))  # a command's own study
+    state = _checked(browser, crowd)
+    assert state["data-check"] == "ok" and state["data-images-broken"] == "0", state
+    assert browser.evaluate("document.querySelectorAll('#claims table td.verdict').length") == 13
+    assert browser.evaluate("document.querySelector('#per-seed img') !== null")  # the per-seed dots of runs.csv
+    browser.screenshot(tmp_path / "crowd.png")
     assert browser.errors == []
 
 

@@ -129,7 +129,7 @@ def test_what_a_folder_lacks_is_said(pages):
     results, _ = pages
     html = (results / "chosen" / "report.html").read_text()
     assert "No claims ledger in this folder" in html
-    assert "No Table 1 in this folder" in html
+    assert "No Table 1 beside the paper's in this folder" in html
     assert "None in this folder: no study writes a reliability diagram yet." in html
     assert "no study writes a battery" in html
 
@@ -170,7 +170,7 @@ def test_verdicts_are_counted_per_verdict_column():
 
 def test_the_committed_results_have_their_pages():
     results = ROOT / "results"
-    for name in report.study_folders(results, report.load_studies()):
+    for name in report.study_folders(results, report.all_studies()):
         assert (results / name / "report.html").is_file(), f"results/{name}/report.html: run `make report`"
     assert (results / "index.html").is_file()
 
@@ -347,3 +347,40 @@ def test_the_gallery_shows_each_failure_drawing_inline_with_its_run_in_the_capti
     assert "1 of 2 chosen" in gallery
     assert "fedcba9876543210fedcba9876543210" in gallery and "the replay gave goal after 80 steps" in gallery
     assert "failure_unaware" not in html.split('<section id="gallery">', 1)[0]  # in the gallery, nowhere before
+
+
+def test_a_commands_own_study_gets_its_page_with_its_command(tmp_path):
+    results = make_results(tmp_path)
+    crowd = results / "crowd"
+    crowd.mkdir()
+    rng = np.random.default_rng(3)
+    rows = [
+        {
+            "seed": seed,
+            "model": model,
+            "test": test,
+            "kind": "condition",
+            "collision_rate": rng.uniform(0, 0.2),
+            "uncertainty_sum_var": rng.uniform(0.01, 0.1),
+        }
+        for seed in range(3)
+        for model in ("aware", "unaware")
+        for test in ("clean", "noise", "one_noise")
+    ]
+    pd.DataFrame(rows).to_csv(crowd / "runs.csv", index=False)
+    (crowd / "table1.md").write_text("# Crowd Table 1\n\n| condition | ratio |\n|---|---|\n| noise | 1.07 |\n")
+    written = report.write_all(results)
+    assert crowd / "report.html" in written
+    html = (crowd / "report.html").read_text()
+    assert "<code>pipelines/crowd_study.py</code>" in html and "a command of its own" in html
+    assert "The crowd study: the paper's claims with 5 pedestrians" in html  # its module's docstring
+    assert "its own Table 1 is <code>table1.md</code>" in html and "Crowd Table 1" in html
+    assert "one_noise" in html and "data:image/svg+xml" in html  # the conditions as the dots' scenarios
+    assert 'href="crowd/report.html"' in (results / "index.html").read_text()
+
+
+def test_a_run_of_seeds_is_shown_as_a_range():
+    assert (
+        report._shown({"a": list(range(1000, 1500)), "b": [0, 1], "c": [3, 5, 6]})
+        == "a: 1000-1499 (500); b: 0, 1; c: 3, 5, 6"
+    )

@@ -27,6 +27,7 @@ tags, and saved views of its runs table showing the columns a reader needs
 
 from __future__ import annotations
 
+import ast
 import base64
 import functools
 import io
@@ -53,7 +54,7 @@ from pipelines.running import tracking
 REPORT, INDEX = "report.html", "index.html"
 RECORD_BEGIN, RECORD_END = "<!-- reproduce:begin -->", "<!-- reproduce:end -->"
 TEMPLATES = Path(__file__).parent / "templates"
-ROLES = ("paper", "investigation", "diagnosis")
+ROLES = ("paper", "investigation", "diagnosis", "crowd")
 #: Known figures: (section, caption). Any other PNG or SVG of a folder is shown under "Figures" by its name.
 FIGURES = {
     "collisions.png": (
@@ -121,10 +122,13 @@ class StudyInfo:
     provides: tuple[str, ...] = ()
     diagnosis: dict[str, str] | None = None
     compare: dict[str, str] | None = None
+    #: a study run by a command of its own rather than the sweep: the command, and its module's file
+    command: str = ""
+    source: str = ""
 
     @property
     def file(self) -> str:
-        return f"conf/studies/{self.name}.yaml"
+        return self.source or f"conf/studies/{self.name}.yaml"
 
 
 def load_studies(conf: Path = CONF_DIR) -> dict[str, StudyInfo]:
@@ -155,6 +159,45 @@ def load_studies(conf: Path = CONF_DIR) -> dict[str, StudyInfo]:
         )
     rank = {role: i for i, role in enumerate(ROLES)}
     return dict(sorted(found.items(), key=lambda item: (rank.get(item[1].role, len(ROLES)), item[0])))
+
+
+#: The studies made by a command of their own (no study file): name -> (module, folder, the command at the paper
+#: size). Each keeps its entry in the folder's provenance.json (:func:`pipelines.reporting.provenance.write_entry`).
+COMMAND_STUDIES = {
+    "crowd_study": ("pipelines.crowd_study", "crowd", "python -m pipelines.crowd_study (run by make reproduce)"),
+    "crowd_baselines": (
+        "pipelines.crowd_baselines",
+        "crowd",
+        "python -m pipelines.crowd_baselines --cases 500 --out results/crowd (make crowd-baselines)",
+    ),
+}
+
+
+def command_studies(root: Path = CONF_DIR.parent) -> dict[str, StudyInfo]:
+    """:data:`COMMAND_STUDIES`, each described by the first paragraph of its module's docstring (read, not
+    imported: the crowd modules load torch)."""
+    found = {}
+    for name, (module, folder, command) in COMMAND_STUDIES.items():
+        source = module.replace(".", "/") + ".py"
+        doc = ast.get_docstring(ast.parse((root / source).read_text())) or ""
+        found[name] = StudyInfo(
+            name=name,
+            role="crowd",
+            experiment=name,
+            folder=folder,
+            description=" ".join(doc.split("\n\n")[0].split()),
+            sweep=(),
+            seeds={},
+            budget={},
+            command=command,
+            source=source,
+        )
+    return found
+
+
+def all_studies(conf: Path = CONF_DIR) -> dict[str, StudyInfo]:
+    """The study files' studies (:func:`load_studies`), then those of a command of their own."""
+    return {**load_studies(conf), **command_studies(conf.parent)}
 
 
 def study_folders(results: Path, studies: dict[str, StudyInfo]) -> dict[str, list[StudyInfo]]:
@@ -220,9 +263,13 @@ def verdicts(text: str) -> dict[str, dict[str, int]]:
 
 
 def _shown(value: Any) -> str:
-    """A value of provenance.json as one line: dicts as ``key: value; ...``, lists joined, floats to 4 digits."""
+    """A value of provenance.json as one line: dicts as ``key: value; ...``, lists joined (a run of three or more
+    consecutive integers as ``first-last``), floats to 4 digits."""
     if isinstance(value, dict):
         return "; ".join(f"{k}: {_shown(v)}" for k, v in value.items())
+    integers = isinstance(value, list | tuple) and all(type(v) is int for v in value)
+    if integers and len(value) >= 3 and list(value) == list(range(value[0], value[0] + len(value))):
+        return f"{value[0]}-{value[-1]} ({len(value)})"
     if isinstance(value, list | tuple):
         return ", ".join(_shown(v) for v in value)
     if isinstance(value, float):
@@ -512,7 +559,10 @@ def runs_files(folder: Path, members: list[StudyInfo]) -> list[tuple[str, pd.Dat
     column its cells are told apart by (files written before a rename read with today's names)."""
     found = []
     if (folder / "runs.csv").is_file():
-        found.append(("runs.csv", read_runs_csv(folder / "runs.csv"), None))
+        runs = read_runs_csv(folder / "runs.csv")
+        if "scenario" not in runs.columns and "test" in runs.columns:  # the crowd study: conditions and shifts
+            runs = runs.rename(columns={"test": "scenario"})
+        found.append(("runs.csv", runs, None))
     for study in members:
         if study.diagnosis:
             path = folder / f"{study.name.removeprefix('diagnosis_')}_runs.csv"
@@ -727,6 +777,7 @@ def study_page(results: Path, name: str, members: list[StudyInfo], conf: Path = 
         "claims": markdown(claims.read_text()) if claims.is_file() else None,
         "verdicts": verdicts(claims.read_text()) if claims.is_file() else None,
         "table1": table1_section(folder),
+        "table1_md": (folder / "table1.md").is_file(),
         "per_seed": per_seed_section(folder, members),
         "figures": figures_section(folder),
         "failures": failures_note(folder),
@@ -765,7 +816,7 @@ def write_study(results: Path, name: str, members: list[StudyInfo], conf: Path =
 
 def write_all(results: Path, conf: Path = CONF_DIR) -> list[Path]:
     """Every study folder's page of ``results`` and the index; the paths written (the index last)."""
-    folders = study_folders(results, load_studies(conf))
+    folders = study_folders(results, all_studies(conf))
     pages = [write_study(results, name, members, conf) for name, members in folders.items()]
     index = results / INDEX
     index.write_text(index_page(results, folders))
