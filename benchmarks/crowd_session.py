@@ -12,7 +12,8 @@ dt = 0.2 s, the horizon label, lambda_v from -500 to 200: :mod:`pipelines.crowd_
 Each is run ``--repeats`` times, interleaved so that machine noise hits all alike; the figures are medians of
 wall and CPU time (``time.process_time``), and the ratios of each crowd session's median to the single one's.
 The time of a session splits into its stages' (collect: the rollouts and decisions; fit: training) as
-:class:`safenav.training.Session` runs them. Writes results/benchmarks/crowd_session.json.
+:class:`safenav.training.Session` runs them. ``peak_rss_mb`` is the process's peak resident memory during
+the session (its high-water mark reset before it starts, so the interpreter and torch count too). Writes results/benchmarks/crowd_session.json.
 
     python benchmarks/crowd_session.py [--repeats 3] [--size 10x256x100]
 """
@@ -29,6 +30,7 @@ import _common  # noqa: E402, I001  (one-thread environment before torch loads)
 import torch  # noqa: E402
 
 from pipelines.crowd_designs import env_config, estimator_config, train_config  # noqa: E402
+from pipelines.running.jobs import peak_rss_mb, reset_peak_rss  # noqa: E402
 from safenav.training import Session  # noqa: E402
 
 SESSIONS = {"single": ("pairwise", 1), "flat": ("flat", 5), "deepset": ("deepset", 5)}
@@ -39,13 +41,15 @@ def run(name: str, size: tuple[int, int, int]) -> dict[str, float]:
     design, humans = SESSIONS[name]
     session = Session(100, env_config(humans), estimator_config(design, 5), train_config("aware", *size))
     parts = {"collect": 0.0, "resample": 0.0, "fit": 0.0}
+    if not reset_peak_rss():
+        raise SystemExit("cannot reset the peak resident memory (/proc/self/clear_refs): not measured")
     wall, cpu = time.perf_counter(), time.process_time()
     while not session.finished:
         for stage in ("collect", "resample", "fit"):
             start = time.perf_counter()
             getattr(session, stage)()
             parts[stage] += time.perf_counter() - start
-    return {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu, **parts}
+    return {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu, **parts, "peak_rss_mb": peak_rss_mb()}
 
 
 def main() -> None:
