@@ -3,7 +3,7 @@
 Issue 28's target: a crowd session at N = 5 takes at most 2x a one-pedestrian session of the same size.
 Three sessions of ``--size`` (cycles x episodes x training steps; by default 10 x 256 x 100, a quarter of the
 crowd study's 40 cycles with the same work per cycle), the crowd study's settings (``labrvo`` pedestrians,
-dt = 0.2 s, the horizon label, lambda_v from -500 to 200: :mod:`pipelines.crowd_designs`), seed 100:
+dt = 0.2 s, the horizon label, lambda_v from -500 to 200: :mod:`pipelines.crowd_common`), seed 100:
 
 - ``single``: the default estimator (LSTM ensemble) with one pedestrian;
 - ``flat``: the same estimator on a crowd of 5 (the whole observation, 32 floats);
@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402, I001  (one-thread environment before torch loads)
 import torch  # noqa: E402
 
-from pipelines.crowd_designs import env_config, estimator_config, train_config  # noqa: E402
+from pipelines.crowd_common import env_config, estimator_config, train_config  # noqa: E402
 from pipelines.running.jobs import peak_rss_mb, reset_peak_rss  # noqa: E402
 from safenav.training import Session  # noqa: E402
 
@@ -41,15 +41,19 @@ def run(name: str, size: tuple[int, int, int]) -> dict[str, float]:
     design, humans = SESSIONS[name]
     session = Session(100, env_config(humans), estimator_config(design, 5), train_config("aware", *size))
     parts = {"collect": 0.0, "resample": 0.0, "fit": 0.0}
-    if not reset_peak_rss():
-        raise SystemExit("cannot reset the peak resident memory (/proc/self/clear_refs): not measured")
+    measured = reset_peak_rss()  # where it cannot be reset (no /proc/self/clear_refs), the peak is not recorded
     wall, cpu = time.perf_counter(), time.process_time()
     while not session.finished:
         for stage in ("collect", "resample", "fit"):
             start = time.perf_counter()
             getattr(session, stage)()
             parts[stage] += time.perf_counter() - start
-    return {"wall": time.perf_counter() - wall, "cpu": time.process_time() - cpu, **parts, "peak_rss_mb": peak_rss_mb()}
+    return {
+        "wall": time.perf_counter() - wall,
+        "cpu": time.process_time() - cpu,
+        **parts,
+        "peak_rss_mb": peak_rss_mb() if measured else None,
+    }
 
 
 def main() -> None:
@@ -65,7 +69,11 @@ def main() -> None:
         for name in SESSIONS:
             times[name].append(run(name, size))
             print(f"repeat {repeat}: {name} {times[name][-1]['wall']:.1f} s", flush=True)
-    med = {name: {k: _common.median([t[k] for t in ts]) for k in ts[0]} for name, ts in times.items()}
+
+    def median(values):
+        return None if None in values else _common.median(values)
+
+    med = {name: {k: median([t[k] for t in ts]) for k in ts[0]} for name, ts in times.items()}
     figures = {
         "size": list(size),
         "repeats": args.repeats,

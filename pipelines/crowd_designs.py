@@ -21,7 +21,7 @@ Each design trains an aware session and an unaware one (lambda_v = 0 throughout,
 then drive the same ``--episodes`` crowd episodes (env seed ``10000 + seed``) under the paper's four conditions
 and clean, corrupting every pedestrian's slot (scope ``each``), aware at the schedule's end (lambda_v = 200).
 The goal-seeker drives the clean episodes too. On the aware agent's clean episodes the fixed-state measure
-(:func:`crowd_fixed_state`: the same states, clean and corrupted, the same dropout masks)
+(:func:`~pipelines.crowd_common.crowd_fixed_state`: the same states, clean and corrupted, the same dropout masks)
 gives each condition's AUROC and ratio of the summed variance.
 
 **The rule, fixed before the run.** Among the designs whose fixed-state AUROC, averaged over the four
@@ -48,27 +48,30 @@ import torch
 from joblib import Parallel, delayed
 from scipy.stats import binomtest
 
-from safenav.agent.baselines import goal_seeking_action
-from safenav.agent.ensemble import EnsembleConfig
-from safenav.agent.estimators.deepset import DeepSetConfig
-from safenav.agent.estimators.pairwise import PairwiseEstimator
+from pipelines.crowd_common import (
+    CONDITIONS,
+    DESIGNS,
+    LAMBDA_END,
+    MODELS,
+    NOVEL,
+    GoalSeeker,
+    crowd_estimator,
+    crowd_fixed_state,
+    env_config,
+    estimator_config,
+    seeded_agent,
+    train_config,
+)
+from pipelines.planning.config import ROOT, ConfigError, check_output_location
 from safenav.agent.mpc import CostWeights
-from safenav.agent.policy import EnsembleAgent
-from safenav.detection import DetectionResult, summed_variance
-from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption, corrupt_observations
-from safenav.env.sim import EnvConfig, obs_dim
-from safenav.training import EpisodeBatch, TrainConfig, rollout, train_session
+from safenav.env.novelty import NOVEL_CONDITIONS
+from safenav.training import rollout, train_session
 
-DESIGNS = ("pairwise", "flat", "deepset")
-MODELS = ("aware", "unaware")
-CONDITIONS = tuple(NOVEL_CONDITIONS)
-NOVEL = tuple(c for c in CONDITIONS if c != "clean")
-#: The chosen settings (conf/setting/chosen.yaml) as library values.
-PEDESTRIAN, DT, LABEL, LAMBDA_START, LAMBDA_END = "labrvo", 0.2, "horizon", -500.0, 200.0
 #: The rule's AUROC bar (module docstring).
 AUROC_BAR = 0.6
 CODE_FILES = (
     "pipelines/crowd_designs.py",
+    "pipelines/crowd_common.py",
     "safenav/training.py",
     "safenav/detection.py",
     "safenav/agent/ensemble.py",
@@ -83,31 +86,6 @@ CODE_FILES = (
     "safenav/env/novelty.py",
     "safenav/env/orca.py",
 )
-
-
-def env_config(num_pedestrians: int) -> EnvConfig:
-    return EnvConfig(num_pedestrians=num_pedestrians, pedestrian=PEDESTRIAN, dt=DT)
-
-
-def estimator_config(design: str, num_pedestrians: int):
-    """The config a design's session trains (None: the default LSTM ensemble with one pedestrian)."""
-    if design == "pairwise":
-        return None
-    if design == "flat":
-        return EnsembleConfig(obs_dim=obs_dim(num_pedestrians))
-    return DeepSetConfig(obs_dim=obs_dim(num_pedestrians))
-
-
-def train_config(model: str, cycles: int, episodes: int, steps: int) -> TrainConfig:
-    start, end = (LAMBDA_START, LAMBDA_END) if model == "aware" else (0.0, 0.0)
-    return TrainConfig(
-        num_cycles=cycles,
-        episodes_per_cycle=episodes,
-        train_steps_per_cycle=steps,
-        label=LABEL,
-        lambda_var_start=start,
-        lambda_var_end=end,
-    )
 
 
 def run_session(seed: int, design: str, model: str, crowd: int, size: tuple[int, int, int]) -> dict[str, Any]:
@@ -128,46 +106,6 @@ def run_session(seed: int, design: str, model: str, crowd: int, size: tuple[int,
         "state": {k: v.clone() for k, v in result.ensemble.state_dict().items()},
         "config": result.ensemble.config,
     }
-
-
-def seeded_agent(
-    estimator, weights: CostWeights, episodes: int, seed: int, robot_speed: float, dt: float
-) -> EnsembleAgent:
-    """An agent for ``episodes`` parallel episodes, its dropout masks drawn from ``seed``."""
-    return EnsembleAgent(
-        estimator,
-        weights,
-        episodes,
-        robot_speed=robot_speed,
-        dt=dt,
-        generator=torch.Generator().manual_seed(seed),
-    )
-
-
-class GoalSeeker:
-    """The goal-seeker driving; the estimator still judges its steps (for the variance column)."""
-
-    def __init__(self, agent: EnsembleAgent) -> None:
-        self.agent, self.weights = agent, agent.weights
-
-    def reset(self, rows=None) -> None:
-        self.agent.reset(rows)
-
-    def act(self, obs, rows=None):
-        _, diagnostics = self.agent.act(obs, rows)
-        return goal_seeking_action(obs), diagnostics
-
-    def record(self, obs, actions, rows=None) -> None:
-        self.agent.record(obs, actions, rows)
-
-
-def crowd_estimator(session: dict[str, Any], crowd: int):
-    from safenav.agent.estimator import build_estimator
-
-    estimator = build_estimator(session["config"])
-    estimator.load_state_dict(session["state"])
-    estimator.eval()
-    return PairwiseEstimator.wrap(estimator, crowd) if session["design"] == "pairwise" else estimator
 
 
 def evaluate(seed: int, design: str, sessions: dict[str, dict], crowd: int, episodes: int) -> dict[str, Any]:
@@ -193,45 +131,6 @@ def evaluate(seed: int, design: str, sessions: dict[str, dict], crowd: int, epis
     ]
     collisions = {key: b.collision.copy() for key, b in batches.items()}
     return {"rows": rows, "detection": detection, "collisions": collisions}
-
-
-def corrupt_crowd_episodes(
-    obs: np.ndarray, episode: np.ndarray, corruption: ObservationCorruption, rng: np.random.Generator
-) -> np.ndarray:
-    """A crowd's ``obs`` (grouped by episode, in time order) as the corrupted sensor delivers it, step by step.
-
-    :func:`safenav.detection.corrupt_episodes` keeps one pedestrian's held fields (5 floats); a crowd's held
-    fields are its slots, so this walks the steps with :func:`~safenav.env.novelty.corrupt_observations`'s own.
-    """
-    starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
-    position = np.arange(len(episode)) - np.repeat(starts, np.diff(np.r_[starts, len(episode)]))
-    _, index = np.unique(episode, return_inverse=True)
-    out, held = np.empty_like(obs), None
-    for t in range(int(position.max()) + 1):
-        rows = np.flatnonzero(position == t)
-        previous = None if held is None else held[index[rows]]
-        out[rows], fields = corrupt_observations(obs[rows], corruption, rng, previous)
-        if held is None:
-            held = np.zeros((index.max() + 1, fields.shape[1]), dtype=np.float32)
-        held[index[rows]] = fields
-    return out
-
-
-def crowd_fixed_state(estimator, clean: EpisodeBatch, seed: int) -> dict[str, DetectionResult]:
-    """:func:`safenav.detection.fixed_state_detection` for a crowd: each condition's summed variances on the clean
-    states and the same states corrupted, with the same dropout masks."""
-
-    def variances(observed: np.ndarray) -> np.ndarray:
-        generator = torch.Generator().manual_seed(seed)
-        return summed_variance(estimator, observed, clean.actions, clean.episode, generator)
-
-    base = variances(clean.obs)
-    found = {}
-    for index, name in enumerate(NOVEL):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
-        corrupted = corrupt_crowd_episodes(clean.obs, clean.episode, NOVEL_CONDITIONS[name], rng)
-        found[name] = DetectionResult(base, variances(corrupted))
-    return found
 
 
 def _list(text: str, valid, what: str, parse=str) -> list:
@@ -289,27 +188,29 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--train-steps", type=_positive, default=100)
     p.add_argument("--episodes", type=_positive, default=200, help="evaluation episodes per condition")
     p.add_argument("--jobs", type=_positive, default=2, help="parallel workers (joblib)")
-    p.add_argument("--out", type=Path, default=None, help=f"results folder (default {COMMITTED_OUT})")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default results/diagnosis/crowd)")
     return p
 
 
 #: The folder of the committed design choice, which only the run of the defaults writes.
-COMMITTED_OUT = Path("results/diagnosis/crowd")
+COMMITTED_OUT = ROOT / "results" / "diagnosis" / "crowd"
 
 
 def check_args(p: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.Namespace:
-    """Refuse, before any work, a run that would overwrite the committed choice with other settings."""
+    """Refuse, before any work, an output folder that cannot be written, and a run with other settings than the
+    committed one's into its folder."""
+    args.out = COMMITTED_OUT if args.out is None else args.out
+    try:
+        check_output_location(args.out, "results folder")
+    except ConfigError as err:
+        p.error(str(err))
     changed = sorted(k for k, v in vars(args).items() if k not in ("out", "jobs") and v != p.get_default(k))
-    if args.out is None:
-        if changed:
-            name = changed[0]
-            p.error(
-                f"--{name.replace('_', '-')} {getattr(args, name)} differs from the committed design run "
-                f"({COMMITTED_OUT}), so it goes to another folder: give --out"
-            )
-        args.out = COMMITTED_OUT
-    if args.out.exists() and not args.out.is_dir():
-        p.error(f"--out {args.out} is a file, not a folder")
+    if changed and args.out.resolve() == COMMITTED_OUT.resolve():
+        name = changed[0]
+        p.error(
+            f"--{name.replace('_', '-')} {getattr(args, name)} differs from the committed design run, and "
+            f"{COMMITTED_OUT.relative_to(ROOT)} holds that run: give another --out"
+        )
     return args
 
 

@@ -53,16 +53,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipelines.crowd_designs import (
+from pipelines.crowd_common import (
     LAMBDA_END,
     GoalSeeker,
-    _positive,
     corrupt_crowd_episodes,
     env_config,
     estimator_config,
     seeded_agent,
     train_config,
 )
+from pipelines.crowd_designs import _positive
 from pipelines.planning.config import ROOT
 from safenav.agent.crowdnav_agent import EnsembleRobot
 from safenav.agent.estimator import load_estimator, save_estimator
@@ -99,10 +99,11 @@ SHIFTS: dict[str, tuple[str, ...]] = {
 CROWDNAV_SCENARIOS = ("circle_crossing", "circle_crossing_visible", "square_crossing", "square_crossing_visible")
 CROWDNAV_SIZES = (5, 10)
 BASELINES = ("goal_seeker", "orca", "ga3c")
-#: What a session's weights depend on: the whole library and the settings of pipelines.crowd_designs (a session's
-#: cache key hashes these, so a change of the evaluation or the tables trains nothing again).
+#: What a session's weights depend on: the whole library and the crowd agent's settings (pipelines.crowd_common; a
+#: session's cache key hashes these, so a change of the evaluation, the tables or the commands' argument handling
+#: trains nothing again).
 SESSION_FILES = (
-    "pipelines/crowd_designs.py",
+    "pipelines/crowd_common.py",
     *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "safenav").rglob("*.py")),
 )
 #: What the study's numbers depend on (its job code, in provenance.json and the tables).

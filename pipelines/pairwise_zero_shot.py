@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from pipelines.crowd_designs import GoalSeeker, seeded_agent
+from pipelines.crowd_common import GoalSeeker, seeded_agent
 from pipelines.planning.config import ROOT
 from safenav.agent.estimators.pairwise import PairwiseEstimator
 from safenav.agent.mpc import CostWeights

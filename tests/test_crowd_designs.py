@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from pipelines import crowd_designs
-from pipelines.planning.config import ROOT
 
 
 @pytest.mark.parametrize(
@@ -21,22 +20,27 @@ from pipelines.planning.config import ROOT
 def test_bad_arguments_are_refused_naming_the_value(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         crowd_designs.main([*argv, "--out", str(tmp_path / "out")])
-    assert exit_info.value.code == 2 and message in capsys.readouterr().err
-    assert not (tmp_path / "out").exists()
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err.splitlines()[-1]
 
 
 def test_other_settings_may_not_overwrite_the_committed_choice(tmp_path, capsys):
-    committed = ROOT / crowd_designs.COMMITTED_OUT
+    committed = crowd_designs.COMMITTED_OUT
     before = {p.name: p.read_bytes() for p in committed.iterdir()}
-    with pytest.raises(SystemExit) as exit_info:
-        crowd_designs.main(["--seeds", "105", "--episodes", "2"])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and "--episodes 2 differs from the committed design run" in err
-    assert "give --out" in err
-    afile = tmp_path / "afile"
-    afile.write_text("kept\n")
-    with pytest.raises(SystemExit) as exit_info:
-        crowd_designs.main(["--out", str(afile)])
-    assert exit_info.value.code == 2 and "is a file, not a folder" in capsys.readouterr().err
-    assert afile.read_text() == "kept\n"
+    for argv in (["--seeds", "105", "--episodes", "2"], ["--episodes", "2", "--out", str(committed)]):
+        with pytest.raises(SystemExit) as exit_info:
+            crowd_designs.main(argv)
+        err = capsys.readouterr().err.splitlines()[-1]
+        assert exit_info.value.code == 2, argv
+        assert "--episodes 2 differs from the committed design run" in err and "give another --out" in err, argv
     assert {p.name: p.read_bytes() for p in committed.iterdir()} == before
+
+
+@pytest.mark.parametrize("where", ["afile", "afile/sub"])
+def test_an_out_that_cannot_be_a_folder_is_refused_before_any_session(where, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(crowd_designs, "run_session", lambda *a: pytest.fail("a session trained despite a bad --out"))
+    (tmp_path / "afile").write_text("kept\n")
+    with pytest.raises(SystemExit) as exit_info:
+        crowd_designs.main(["--out", str(tmp_path / where)])
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert exit_info.value.code == 2 and "is not a folder" in err and "afile" in err
+    assert (tmp_path / "afile").read_text() == "kept\n"
