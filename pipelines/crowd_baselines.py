@@ -1,6 +1,6 @@
 """The robot baselines on CrowdNav's test cases: CrowdNav's table per scenario, logged to MLflow.
 
-    python -m pipelines.crowd_baselines [--cases 500] [--out results/crowd]
+    python -m pipelines.crowd_baselines [--cases 500] [--out FOLDER]
         [--scenarios circle_crossing,circle_crossing_visible,...] [--policies goal_seeker,orca,ga3c,...]
 
 Each policy of ``safenav.agent.robot_policies`` drives the robot over the same fixed test cases
@@ -10,7 +10,9 @@ circle and the square crossing, each with an invisible and a visible robot). The
 ``baselines.md`` (one table per scenario, with the commit and the job-code hash) and
 ``provenance.json`` into ``--out``, and one MLflow run per row (experiment ``crowd_baselines``,
 metrics ``crowd/<name>``) into the project's store (``mlruns/mlflow.db``, or
-``$MLFLOW_TRACKING_URI``). ``--cases 1`` runs one case of each in seconds.
+``$MLFLOW_TRACKING_URI``). The default ``--out`` is ``results/crowd`` for the run of every case, scenario and
+default policy, and ``results/smoke/crowd`` for any other: ``--cases 1`` runs one case of each in seconds there.
+``results/crowd`` refuses any other run.
 
 Every argument is checked before any case runs: a bad one is refused with the valid choices.
 """
@@ -94,14 +96,21 @@ def _cases(text: str) -> int:
     return value
 
 
-#: The committed folder, which only a run of every case, scenario and default policy writes.
-COMMITTED_OUT = ROOT / "results" / "crowd"
+#: The committed folder, which only a run of every case, scenario and default policy writes; other runs default to
+#: the smoke folder (not committed).
+COMMITTED_OUT, SMOKE_OUT = ROOT / "results" / "crowd", ROOT / "results" / "smoke" / "crowd"
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m pipelines.crowd_baselines", description=__doc__.splitlines()[0])
     p.add_argument("--cases", type=_cases, default=500, help="test cases 0 .. N-1 of each scenario (default 500)")
-    p.add_argument("--out", type=path_argument, default=Path("results/crowd"), help="results folder")
+    p.add_argument(
+        "--out",
+        type=path_argument,
+        default=None,
+        help="results folder (default results/crowd for every case, scenario and default policy, else "
+        "results/smoke/crowd)",
+    )
     p.add_argument(
         "--scenarios",
         type=lambda t: _choices(t, SCENARIOS, "scenario"),
@@ -238,13 +247,15 @@ def main(argv: list[str] | None = None) -> Path:
     p = parser()
     check_repeated_options(args_list, p)
     args = p.parse_args(args_list)
+    custom = [name for name in ("cases", "scenarios", "policies") if getattr(args, name) != p.get_default(name)]
+    if args.out is None:
+        args.out = SMOKE_OUT if custom else COMMITTED_OUT
     try:
         check_output_location(args.out, "results folder")
     except ConfigError as err:
         p.error(str(err))
     if args.out.exists() and not args.out.is_dir():
         p.error(f"--out {str(args.out)!r} is a file; give a folder, e.g. results/crowd")
-    custom = [name for name in ("cases", "scenarios", "policies") if getattr(args, name) != p.get_default(name)]
     if custom and args.out.resolve() == COMMITTED_OUT.resolve():
         p.error(
             f"results/crowd holds the baselines on every case, scenario and default policy; a run with other "

@@ -43,12 +43,12 @@ def test_an_out_that_is_a_file_is_refused(tmp_path, capsys, monkeypatch):
 def test_fewer_cases_may_not_overwrite_the_committed_baselines(capsys, monkeypatch):
     monkeypatch.setattr(crowd_baselines, "run", lambda *a: pytest.fail("work started despite a bad argument"))
     committed = {p.name: p.read_bytes() for p in crowd_baselines.COMMITTED_OUT.iterdir()}
-    for argv in (["--cases", "1"], ["--policies", "orca"], ["--cases", "3", "--out", "results/crowd"]):
+    out = str(crowd_baselines.COMMITTED_OUT)
+    for argv in (["--cases", "1", "--out", out], ["--policies", "orca", "--out", out]):
         with pytest.raises(SystemExit) as exit_info:
             crowd_baselines.main([*argv, "--no-mlflow"])
-        err = capsys.readouterr().err
-        assert exit_info.value.code == 2 and "goes to another folder: give --out" in err, argv
-        assert f"--{argv[0].removeprefix('--')}" in err
+        err = capsys.readouterr().err.splitlines()[-1]
+        assert exit_info.value.code == 2 and f"other {argv[0]} goes to another folder: give --out" in err, argv
     assert {p.name: p.read_bytes() for p in crowd_baselines.COMMITTED_OUT.iterdir()} == committed
 
 
@@ -71,3 +71,9 @@ def test_one_case_from_the_command_line(tmp_path, monkeypatch):
     runs = client.search_runs([client.get_experiment_by_name("crowd_baselines").experiment_id])
     assert sorted(r.info.run_name for r in runs) == ["circle_crossing/goal_seeker", "circle_crossing/orca"]
     assert all(r.info.status == "FINISHED" and "crowd/success_rate" in r.data.metrics for r in runs)
+
+
+def test_a_smaller_run_goes_to_the_smoke_folder_by_default(tmp_path, monkeypatch):
+    monkeypatch.setattr(crowd_baselines, "SMOKE_OUT", tmp_path / "smoke" / "crowd")
+    crowd_baselines.main(["--cases", "1", "--scenarios", "circle_crossing", "--policies", "goal_seeker", "--no-mlflow"])
+    assert (tmp_path / "smoke" / "crowd" / "baselines.md").is_file()
