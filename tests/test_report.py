@@ -376,6 +376,8 @@ def test_a_commands_own_study_gets_its_page_with_its_command(tmp_path):
     assert "The crowd study: the paper's claims with 5 pedestrians" in html  # its module's docstring
     assert "its own Table 1 is <code>table1.md</code>" in html and "Crowd Table 1" in html
     assert "one_noise" in html and "data:image/svg+xml" in html  # the conditions as the dots' scenarios
+    assert "log their runs only" in html and "parent run carries this page" not in html
+    assert "<th>test</th>" in html  # the interactive table keeps the file's own columns
     assert 'href="crowd/report.html"' in (results / "index.html").read_text()
 
 

@@ -45,7 +45,7 @@ import yaml
 from markdown_it import MarkdownIt
 from markupsafe import Markup
 
-from pipelines.planning.config import CONF_DIR
+from pipelines.planning.config import CONF_DIR, ROOT
 from pipelines.reporting import failures
 from pipelines.reporting.analysis_plan import read_runs_csv
 from pipelines.reporting.claims import PAPER_TABLE1, mean_ci
@@ -173,7 +173,7 @@ COMMAND_STUDIES = {
 }
 
 
-def command_studies(root: Path = CONF_DIR.parent) -> dict[str, StudyInfo]:
+def command_studies(root: Path = ROOT) -> dict[str, StudyInfo]:
     """:data:`COMMAND_STUDIES`, each described by the first paragraph of its module's docstring (read, not
     imported: the crowd modules load torch)."""
     found = {}
@@ -197,7 +197,7 @@ def command_studies(root: Path = CONF_DIR.parent) -> dict[str, StudyInfo]:
 
 def all_studies(conf: Path = CONF_DIR) -> dict[str, StudyInfo]:
     """The study files' studies (:func:`load_studies`), then those of a command of their own."""
-    return {**load_studies(conf), **command_studies(conf.parent)}
+    return {**load_studies(conf), **command_studies()}
 
 
 def study_folders(results: Path, studies: dict[str, StudyInfo]) -> dict[str, list[StudyInfo]]:
@@ -559,16 +559,21 @@ def runs_files(folder: Path, members: list[StudyInfo]) -> list[tuple[str, pd.Dat
     column its cells are told apart by (files written before a rename read with today's names)."""
     found = []
     if (folder / "runs.csv").is_file():
-        runs = read_runs_csv(folder / "runs.csv")
-        if "scenario" not in runs.columns and "test" in runs.columns:  # the crowd study: conditions and shifts
-            runs = runs.rename(columns={"test": "scenario"})
-        found.append(("runs.csv", runs, None))
+        found.append(("runs.csv", read_runs_csv(folder / "runs.csv"), None))
     for study in members:
         if study.diagnosis:
             path = folder / f"{study.name.removeprefix('diagnosis_')}_runs.csv"
             if path.is_file():
                 found.append((path.name, read_runs_csv(path), study.diagnosis.get("by", "setting")))
     return found
+
+
+def _by_scenario(runs: pd.DataFrame) -> pd.DataFrame:
+    """The runs with a ``scenario`` column for the dot plots: the crowd study names its conditions and shifts
+    ``test``."""
+    if "scenario" not in runs.columns and "test" in runs.columns:
+        return runs.rename(columns={"test": "scenario"})
+    return runs
 
 
 def per_seed_section(folder: Path, members: list[StudyInfo]) -> list[dict[str, Any]]:
@@ -580,7 +585,7 @@ def per_seed_section(folder: Path, members: list[StudyInfo]) -> list[dict[str, A
         sections.append(
             {
                 "name": name,
-                "dots": dot_plot(runs, title, by),
+                "dots": dot_plot(_by_scenario(runs), title, by),
                 "auroc": auroc_plot(runs, by) if by else None,
                 "table": frame_table(runs),
             }
@@ -745,7 +750,7 @@ def reader_views() -> dict[str, dict[str, Any]]:
 def mlflow_section(members: list[StudyInfo]) -> dict[str, Any]:
     """Where the folder's runs are in MLflow (the experiments, their description, the saved views)."""
     experiments = list(dict.fromkeys(s.experiment for s in members))
-    return {"experiments": experiments, "views": READER_VIEWS}
+    return {"experiments": experiments, "views": READER_VIEWS, "commands": all(s.command for s in members)}
 
 
 # --- pages --------------------------------------------------------------------------------------------------------
