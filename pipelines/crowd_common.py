@@ -22,7 +22,7 @@ from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
 from safenav.detection import DetectionResult, summed_variance
 from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption, corrupt_observations
-from safenav.env.sim import EnvConfig, obs_dim
+from safenav.env.sim import SLOT_WIDTH, EnvConfig, obs_dim
 from safenav.training import EpisodeBatch, TrainConfig
 
 DESIGNS = ("pairwise", "flat", "deepset")
@@ -120,9 +120,29 @@ def corrupt_crowd_episodes(
     return out
 
 
-def crowd_fixed_state(estimator, clean: EpisodeBatch, seed: int) -> dict[str, DetectionResult]:
+def corrupt_nearest(obs: np.ndarray, corruption: ObservationCorruption, rng: np.random.Generator) -> np.ndarray:
+    """``obs`` with only the nearest pedestrian's slot corrupted (each slot is drawn on its own, so slot 0 of a
+    whole-crowd corruption is one slot's draw)."""
+    corrupted, _ = corrupt_observations(obs, corruption, rng)
+    out = np.array(obs, dtype=np.float32, copy=True)
+    out[:, :SLOT_WIDTH] = corrupted[:, :SLOT_WIDTH]
+    return out
+
+
+#: The paper's four conditions on every pedestrian's slot: name -> (corruption, scope).
+EVERY_SLOT = {c: (NOVEL_CONDITIONS[c], "all") for c in NOVEL}
+
+
+def crowd_fixed_state(
+    estimator,
+    clean: EpisodeBatch,
+    seed: int,
+    conditions: dict[str, tuple[ObservationCorruption, str]] = EVERY_SLOT,
+) -> dict[str, DetectionResult]:
     """:func:`safenav.detection.fixed_state_detection` for a crowd: each condition's summed variances on the clean
-    states and the same states corrupted, with the same dropout masks."""
+    states and the same states corrupted, with the same dropout masks. A condition's scope is ``all`` (every
+    slot, step by step with the held fields) or ``nearest`` (:func:`corrupt_nearest`: no memory, so the steps
+    can be drawn at once); condition i draws from ``SeedSequence([seed, i])``."""
 
     def variances(observed: np.ndarray) -> np.ndarray:
         generator = torch.Generator().manual_seed(seed)
@@ -130,8 +150,11 @@ def crowd_fixed_state(estimator, clean: EpisodeBatch, seed: int) -> dict[str, De
 
     base = variances(clean.obs)
     found = {}
-    for index, name in enumerate(NOVEL):
+    for index, (name, (corruption, scope)) in enumerate(conditions.items()):
         rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
-        corrupted = corrupt_crowd_episodes(clean.obs, clean.episode, NOVEL_CONDITIONS[name], rng)
+        if scope == "nearest":
+            corrupted = corrupt_nearest(clean.obs, corruption, rng)
+        else:
+            corrupted = corrupt_crowd_episodes(clean.obs, clean.episode, corruption, rng)
         found[name] = DetectionResult(base, variances(corrupted))
     return found

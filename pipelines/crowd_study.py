@@ -56,7 +56,8 @@ import torch
 from pipelines.crowd_common import (
     LAMBDA_END,
     GoalSeeker,
-    corrupt_crowd_episodes,
+    corrupt_nearest,
+    crowd_fixed_state,
     env_config,
     estimator_config,
     seeded_agent,
@@ -69,11 +70,10 @@ from safenav.agent.estimator import load_estimator, save_estimator
 from safenav.agent.estimators.deepset import DeepSetEnsemble
 from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
-from safenav.detection import DetectionResult, summed_variance
 from safenav.env.crowd_metrics import summarize
 from safenav.env.crowdnav import get_scenario, run_cases
-from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption, corrupt_observations
-from safenav.env.sim import SLOT_WIDTH, obs_dim
+from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption
+from safenav.env.sim import obs_dim
 from safenav.training import EpisodeBatch, rollout, train_session
 
 EXPERIMENT = "crowd_study"
@@ -203,15 +203,6 @@ def estimator_for(entry: dict[str, Any], humans: int = CROWD) -> DeepSetEnsemble
 
 
 # -- evaluation ----------------------------------------------------------------------------------------------
-def corrupt_nearest(obs: np.ndarray, corruption: ObservationCorruption, rng: np.random.Generator) -> np.ndarray:
-    """``obs`` with only the nearest pedestrian's slot corrupted (each slot is drawn on its own, so slot 0 of a
-    whole-crowd corruption is one slot's draw)."""
-    corrupted, _ = corrupt_observations(obs, corruption, rng)
-    out = np.array(obs, dtype=np.float32, copy=True)
-    out[:, :SLOT_WIDTH] = corrupted[:, :SLOT_WIDTH]
-    return out
-
-
 class NearestCorrupted:
     """An agent whose observations have the nearest pedestrian's slot corrupted (the env stays clean).
 
@@ -248,23 +239,6 @@ def drive(estimator, model: str, env, episodes: int, seed: int, condition: str |
     return rollout(agent, env, episodes, seed=seed, corruption=corruption)
 
 
-def fixed_state(estimator, clean: EpisodeBatch, seed: int) -> dict[str, DetectionResult]:
-    def variances(observed: np.ndarray) -> np.ndarray:
-        return summed_variance(estimator, observed, clean.actions, clean.episode, torch.Generator().manual_seed(seed))
-
-    base = variances(clean.obs)
-    found = {}
-    for index, name in enumerate(c for c in CONDITIONS if c != "clean"):
-        corruption, scope = CONDITIONS[name]
-        rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
-        if scope == "nearest":
-            corrupted = corrupt_nearest(clean.obs, corruption, rng)  # no memory: step by step is the same
-        else:
-            corrupted = corrupt_crowd_episodes(clean.obs, clean.episode, corruption, rng)
-        found[name] = DetectionResult(base, variances(corrupted))
-    return found
-
-
 def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int) -> dict[str, Any]:
     """Every condition, shift and CrowdNav scenario for one seed's two models."""
     torch.set_num_threads(1)
@@ -299,12 +273,14 @@ def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int
                         "_records": run.records,
                     }
                 )
-    found = fixed_state(estimator_for(entries["aware"]), batches["aware", "clean"], env_seed)
+    novel = {name: scoped for name, scoped in CONDITIONS.items() if name != "clean"}
+    aware = estimator_for(entries["aware"])
+    found = crowd_fixed_state(aware, batches["aware", "clean"], env_seed, novel)
     detection = [
         {"seed": seed, "test": c, "auroc": r.auroc, "ratio": r.ratio, "clean_sum_var": float(r.clean.mean())}
         for c, r in found.items()
     ]
-    goal_seeker = drive(estimator_for(entries["aware"]), "goal_seeker", env, episodes, env_seed, None)
+    goal_seeker = drive(aware, "goal_seeker", env, episodes, env_seed, None)
     rows.append({"seed": seed, "model": "goal_seeker", "test": "clean", "kind": "condition", **goal_seeker.metrics()})
     return {"seed": seed, "rows": rows, "detection": detection, "crowdnav": crowdnav, "collisions": collisions}
 

@@ -44,3 +44,16 @@ def test_an_out_that_cannot_be_a_folder_is_refused_before_any_session(where, tmp
     err = capsys.readouterr().err.splitlines()[-1]
     assert exit_info.value.code == 2 and "is not a folder" in err and "afile" in err
     assert (tmp_path / "afile").read_text() == "kept\n"
+
+
+def test_the_nearest_slot_alone_is_corrupted():
+    import numpy as np
+
+    from pipelines.crowd_common import corrupt_nearest
+    from safenav.env.novelty import NOVEL_CONDITIONS
+    from safenav.env.sim import SLOT_WIDTH, obs_dim
+
+    obs = np.random.default_rng(0).normal(size=(64, obs_dim(5))).astype(np.float32)
+    out = corrupt_nearest(obs, NOVEL_CONDITIONS["noise"], np.random.default_rng(1))
+    assert not np.array_equal(out[:, :SLOT_WIDTH], obs[:, :SLOT_WIDTH])
+    np.testing.assert_array_equal(out[:, SLOT_WIDTH:], obs[:, SLOT_WIDTH:])
