@@ -21,9 +21,10 @@ from safenav.agent.estimators.pairwise import PairwiseEstimator
 from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
 from safenav.detection import DetectionResult, summed_variance
+from safenav.env.layouts import layout_options
 from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption, corrupt_observations
 from safenav.env.sim import SLOT_WIDTH, EnvConfig, obs_dim
-from safenav.training import EpisodeBatch, TrainConfig
+from safenav.training import EpisodeBatch, Session, SessionResult, TrainConfig, rollout
 
 DESIGNS = ("pairwise", "flat", "deepset")
 MODELS = ("aware", "unaware")
@@ -31,6 +32,9 @@ CONDITIONS = tuple(NOVEL_CONDITIONS)
 NOVEL = tuple(c for c in CONDITIONS if c != "clean")
 #: The chosen settings (conf/setting/chosen.yaml) as library values.
 PEDESTRIAN, DT, LABEL, LAMBDA_START, LAMBDA_END = "labrvo", 0.2, "horizon", -500.0, 200.0
+#: The share of a crowd's episodes, in training and in evaluation, drawn in the square crossing
+#: (:mod:`safenav.env.layouts`); the others are the environment's circle crossing.
+SQUARE_SHARE = 0.5
 
 
 def env_config(num_pedestrians: int) -> EnvConfig:
@@ -56,6 +60,37 @@ def train_config(model: str, cycles: int, episodes: int, steps: int) -> TrainCon
         lambda_var_start=start,
         lambda_var_end=end,
     )
+
+
+def crowd_episodes(config: EnvConfig, episodes: int, seed: int) -> dict[str, np.ndarray] | None:
+    """The reset options of ``episodes`` crowd episodes, circle and square crossings (:data:`SQUARE_SHARE`), drawn
+    from ``seed`` alone; None for one pedestrian, whose episodes are the environment's own."""
+    if config.num_pedestrians < 2:
+        return None
+    return layout_options(config, episodes, seed, SQUARE_SHARE)[0]
+
+
+class CrowdSession(Session):
+    """The observe-act-train session (:class:`~safenav.training.Session`) whose episodes are
+    :func:`crowd_episodes`: each cycle's from the seed that cycle's rollout runs with."""
+
+    def collect(self) -> EpisodeBatch:
+        episodes = self.config.episodes_per_cycle
+        self.episode_options = crowd_episodes(self.env_config, episodes, self.env_seed + self.cycle * episodes)
+        return super().collect()
+
+
+def train_crowd_session(seed: int, env: EnvConfig, estimator, config: TrainConfig) -> SessionResult:
+    """:func:`~safenav.training.train_session` on :func:`crowd_episodes` (one pedestrian: the same session)."""
+    session = CrowdSession(seed, env, estimator, config)
+    while not session.finished:
+        session.run_cycle()
+    return session.result()
+
+
+def crowd_rollout(agent, env: EnvConfig, episodes: int, seed: int, corruption=None) -> EpisodeBatch:
+    """:func:`~safenav.training.rollout` of :func:`crowd_episodes` (the same episodes for every agent)."""
+    return rollout(agent, env, episodes, seed=seed, corruption=corruption, options=crowd_episodes(env, episodes, seed))
 
 
 def seeded_agent(

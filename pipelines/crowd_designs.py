@@ -4,9 +4,10 @@
         [--cycles 40] [--episodes-per-cycle 256] [--train-steps 100] [--episodes 200] [--jobs 2]
         [--out results/diagnosis/crowd]
 
-Every design is an estimator over a crowd of ``--crowd`` pedestrians (the environment's crowd: CrowdNav's
-circle crossing around the robot's path, :class:`~safenav.env.sim.EnvConfig`), trained by the paper's
-observe-act-train loop (:func:`~safenav.training.train_session`) at the chosen settings (``conf/setting/chosen.yaml``:
+Every design is an estimator over a crowd of ``--crowd`` pedestrians (half the episodes in the environment's
+crowd, CrowdNav's circle crossing around the robot's path, and half in CrowdNav's square crossing carried into
+the same geometry: :func:`pipelines.crowd_common.crowd_episodes`), trained by the paper's observe-act-train loop
+(:func:`~pipelines.crowd_common.train_crowd_session`) at the chosen settings (``conf/setting/chosen.yaml``:
 the lab's RVO pedestrian ``labrvo`` at dt = 0.2 s, the horizon label, lambda_v rising from -500 to 200) and the
 chosen size (``--cycles`` x ``--episodes-per-cycle`` x ``--train-steps``):
 
@@ -57,15 +58,16 @@ from pipelines.crowd_common import (
     GoalSeeker,
     crowd_estimator,
     crowd_fixed_state,
+    crowd_rollout,
     env_config,
     estimator_config,
     seeded_agent,
     train_config,
+    train_crowd_session,
 )
 from pipelines.planning.config import ROOT, ConfigError, check_output_location
 from safenav.agent.mpc import CostWeights
 from safenav.env.novelty import NOVEL_CONDITIONS
-from safenav.training import rollout, train_session
 
 #: The rule's AUROC bar (module docstring).
 AUROC_BAR = 0.6
@@ -81,6 +83,7 @@ CODE_FILES = (
     "safenav/agent/policy.py",
     "safenav/agent/mpc.py",
     "safenav/env/sim.py",
+    "safenav/env/layouts.py",
     "safenav/env/environment.py",
     "safenav/env/pedestrians.py",
     "safenav/env/novelty.py",
@@ -92,7 +95,7 @@ def run_session(seed: int, design: str, model: str, crowd: int, size: tuple[int,
     torch.set_num_threads(1)
     env = env_config(1 if design == "pairwise" else crowd)
     started = time.perf_counter()
-    result = train_session(seed, env, estimator_config(design, crowd), train_config(model, *size))
+    result = train_crowd_session(seed, env, estimator_config(design, crowd), train_config(model, *size))
     seconds = time.perf_counter() - started
     last = result.cycles[-1]
     return {
@@ -120,7 +123,7 @@ def evaluate(seed: int, design: str, sessions: dict[str, dict], crowd: int, epis
             weights = CostWeights(LAMBDA_END if model != "unaware" else 0.0)
             agent = seeded_agent(estimator, weights, episodes, env_seed, env.robot_speed, env.dt)
             driver = GoalSeeker(agent) if model == "goal_seeker" else agent
-            batch = rollout(driver, env, episodes, seed=env_seed, corruption=NOVEL_CONDITIONS[condition])
+            batch = crowd_rollout(driver, env, episodes, env_seed, NOVEL_CONDITIONS[condition])
             batches[model, condition] = batch
             rows.append({"seed": seed, "design": design, "model": model, "condition": condition, **batch.metrics()})
     clean = batches["aware", "clean"]

@@ -6,11 +6,13 @@
 
 The agent is the design :mod:`pipelines.crowd_designs` chose on the tuning seeds 100-102
 (``results/diagnosis/crowd/designs.md``): the set-input estimator ``deepset``, trained in crowds of 5 ``labrvo``
-pedestrians (the environment's crowd, CrowdNav's circle crossing around the robot's path) at the chosen settings
-(dt = 0.2 s, the horizon label, lambda_v from -500 to 200; 40 cycles x 256 episodes x 100 training steps). Per
+pedestrians (half the episodes in the environment's crowd, CrowdNav's circle crossing around the robot's path, half
+in CrowdNav's square crossing carried into that geometry: :func:`pipelines.crowd_common.crowd_episodes`) at the
+chosen settings (dt = 0.2 s, the horizon label, lambda_v from -500 to 200; 40 cycles x 256 episodes x 100 training steps). Per
 held-out seed ``0 .. --seeds - 1`` an aware session and an unaware one (lambda_v = 0 throughout) are trained,
 each cached under ``--cache`` by its configuration and the hash of :data:`SESSION_FILES`. Then, on the same episodes
-for both models (env seed ``20000 + seed``, ``--episodes`` per condition):
+for both models (env seed ``20000 + seed``, ``--episodes`` per condition, circle and square crossings as in
+training):
 
 - **Crowd Table 1 and collisions** (:data:`CONDITIONS`): clean observations; the paper's four conditions on every
   pedestrian's slot (noise, dropped, masked velocity, masked position; each slot drawn on its own); and each of
@@ -58,10 +60,12 @@ from pipelines.crowd_common import (
     GoalSeeker,
     corrupt_nearest,
     crowd_fixed_state,
+    crowd_rollout,
     env_config,
     estimator_config,
     seeded_agent,
     train_config,
+    train_crowd_session,
 )
 from pipelines.crowd_designs import _positive
 from pipelines.planning.config import ROOT
@@ -74,7 +78,7 @@ from safenav.env.crowd_metrics import summarize
 from safenav.env.crowdnav import get_scenario, run_cases
 from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption
 from safenav.env.sim import obs_dim
-from safenav.training import EpisodeBatch, rollout, train_session
+from safenav.training import EpisodeBatch
 
 EXPERIMENT = "crowd_study"
 #: The first tuning seed (pipelines.crowd_designs): held-out seeds stay below it.
@@ -180,7 +184,7 @@ def trained(seed: int, model: str, cache: Path, code: str, size: tuple[int, int,
     if weights.is_file() and summary.is_file():
         return {**json.loads(summary.read_text()), "estimator": weights.read_bytes(), "cached": True}
     started = time.perf_counter()
-    result = train_session(seed, env_config(CROWD), estimator_config(DESIGN, CROWD), train_config(model, *size))
+    result = train_crowd_session(seed, env_config(CROWD), estimator_config(DESIGN, CROWD), train_config(model, *size))
     buffer = io.BytesIO()
     save_estimator(result.ensemble, buffer)
     entry = {"seed": seed, "model": model, "seconds": time.perf_counter() - started, "last_cycle": result.cycles[-1]}
@@ -232,11 +236,11 @@ def drive(estimator, model: str, env, episodes: int, seed: int, condition: str |
     weights = CostWeights(LAMBDA_END if model == "aware" else 0.0)
     agent = seeded_agent(estimator, weights, episodes, seed, env.robot_speed, env.dt)
     if model == "goal_seeker":
-        return rollout(GoalSeeker(agent), env, episodes, seed=seed)
+        return crowd_rollout(GoalSeeker(agent), env, episodes, seed)
     corruption, scope = CONDITIONS[condition or "clean"]
     if scope == "nearest":
-        return rollout(NearestCorrupted(agent, corruption, seed), env, episodes, seed=seed)
-    return rollout(agent, env, episodes, seed=seed, corruption=corruption)
+        return crowd_rollout(NearestCorrupted(agent, corruption, seed), env, episodes, seed)
+    return crowd_rollout(agent, env, episodes, seed, corruption)
 
 
 def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int) -> dict[str, Any]:
