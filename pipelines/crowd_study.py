@@ -57,6 +57,7 @@ import torch
 
 from pipelines.crowd_common import (
     LAMBDA_END,
+    SQUARE_SHARE,
     GoalSeeker,
     corrupt_nearest,
     crowd_fixed_state,
@@ -76,6 +77,7 @@ from safenav.agent.mpc import CostWeights
 from safenav.agent.policy import EnsembleAgent
 from safenav.env.crowd_metrics import summarize
 from safenav.env.crowdnav import get_scenario, run_cases
+from safenav.env.layouts import layout_options
 from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption
 from safenav.env.sim import obs_dim
 from safenav.training import EpisodeBatch
@@ -286,7 +288,15 @@ def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int
     ]
     goal_seeker = drive(aware, "goal_seeker", env, episodes, env_seed, None)
     rows.append({"seed": seed, "model": "goal_seeker", "test": "clean", "kind": "condition", **goal_seeker.metrics()})
-    return {"seed": seed, "rows": rows, "detection": detection, "crowdnav": crowdnav, "collisions": collisions}
+    square = layout_options(env, episodes, env_seed, SQUARE_SHARE)[1]  # which episodes crowd_episodes made square
+    return {
+        "seed": seed,
+        "rows": rows,
+        "detection": detection,
+        "crowdnav": crowdnav,
+        "collisions": collisions,
+        "square": square,
+    }
 
 
 def baseline_rows(cases: int) -> list[dict[str, Any]]:
@@ -445,13 +455,15 @@ def mean_sd(values) -> str:
     return f"{v.mean():.4f} ± {v.std(ddof=1):.4f}" if len(v) > 1 else (f"{v.mean():.4f}" if len(v) else "n/a")
 
 
-def table1_markdown(rows, detection, collisions, provenance_text: str, seeds: int, episodes: int) -> str:
+def table1_markdown(rows, detection, collisions, squares, provenance_text: str, seeds: int, episodes: int) -> str:
+    """Table 1 in crowds; ``collisions`` and ``squares`` (which episodes are square crossings) are per seed."""
     from scipy.stats import binomtest
 
     lines = [
         "# Crowd Table 1: summed variance and collisions by condition (5 pedestrians, held-out seeds)",
         "",
-        f"{provenance_text}. {seeds} seeds x {episodes} episodes per condition and model; mean ± sd over seeds. "
+        f"{provenance_text}. {seeds} seeds x {episodes} episodes per condition and model, circle and square "
+        f"crossings ({SQUARE_SHARE:.0%} square, the same episodes for both models); mean ± sd over seeds. "
         "On policy: each model's own steps (Table 1's number). Fixed-state: the aware model on its clean states "
         "and the same states corrupted (the same dropout masks).",
         "",
@@ -484,7 +496,23 @@ def table1_markdown(rows, detection, collisions, provenance_text: str, seeds: in
         "and the other did not, pooled over seeds; p: McNemar's exact two-sided test (descriptive; the claims use "
         "per-seed rates).",
         "",
+        "## Collisions by layout (descriptive, not in the plan)",
+        "",
+        "Pooled over seeds; the episodes of each layout are the same for both models.",
+        "",
+        "| condition | layout | episodes | collision aware | collision unaware |",
+        "|---|---|---|---|---|",
     ]
+    square = np.concatenate(squares)
+    for test in [*CONDITIONS, *SHIFTS]:
+        a = np.concatenate([c["aware", test] for c in collisions])
+        u = np.concatenate([c["unaware", test] for c in collisions])
+        for layout, chosen in (("circle", ~square), ("square", square)):
+            label = test if test in CONDITIONS else f"shift: {test}"
+            lines.append(
+                f"| {label} | {layout} | {int(chosen.sum())} | {a[chosen].mean():.3f} | {u[chosen].mean():.3f} |"
+            )
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -770,6 +798,7 @@ def main(argv: list[str] | None = None) -> Path:
     per_seed_crowdnav = [r for e in evaluations for r in e["crowdnav"]]
     crowdnav = per_seed_crowdnav + pooled(per_seed_crowdnav) + baselines
     collisions = [e["collisions"] for e in evaluations]
+    squares = [e["square"] for e in evaluations]
     out, text = args.out.parent / f".{args.out.name}.partial-{os.getpid()}", provenance.text()
     out.mkdir(parents=True, exist_ok=True)  # every file is written here first, then moved in at once
     columns = provenance.columns()
@@ -784,7 +813,9 @@ def main(argv: list[str] | None = None) -> Path:
     (out / "PLAN.md").write_text(plan)
     judged = judge(rows)
     (out / "claims.md").write_text(claims_markdown(judged, text))
-    (out / "table1.md").write_text(table1_markdown(rows, detection, collisions, text, len(seeds), args.episodes))
+    (out / "table1.md").write_text(
+        table1_markdown(rows, detection, collisions, squares, text, len(seeds), args.episodes)
+    )
     (out / "crowdnav.md").write_text(crowdnav_markdown(crowdnav, text, args.cases, len(seeds)))
     draw_collisions(
         rows, out / "collisions.png", f"crowd of {CROWD}, {len(seeds)} held-out seeds; {provenance.text('')}"
