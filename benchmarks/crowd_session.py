@@ -11,8 +11,10 @@ dt = 0.2 s, the horizon label, lambda_v from -500 to 200: :mod:`pipelines.crowd_
 
 Each is run ``--repeats`` times, interleaved so that machine noise hits all alike; the figures are medians of
 wall and CPU time (``time.process_time``), and the ratios of each crowd session's median to the single one's.
-The time of a session splits into its stages' (collect: the rollouts and decisions; fit: training) as
-:class:`safenav.training.Session` runs them. ``peak_rss_mb`` is the process's peak resident memory during
+The crowd sessions are the crowd study's (:class:`pipelines.crowd_common.CrowdSession`: circle and square
+crossings, their episodes drawn each cycle); the single one is the plain :class:`safenav.training.Session`. The
+time of a session splits into its stages' (collect: the episodes' draw, the rollouts and decisions; fit:
+training) as the session runs them. ``peak_rss_mb`` is the process's peak resident memory during
 the session (its high-water mark reset before it starts, so the interpreter and torch count too). Writes results/benchmarks/crowd_session.json.
 
     python benchmarks/crowd_session.py [--repeats 3] [--size 10x256x100]
@@ -29,9 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402, I001  (one-thread environment before torch loads)
 import torch  # noqa: E402
 
-from pipelines.crowd_common import env_config, estimator_config, train_config  # noqa: E402
+from pipelines.crowd_common import CrowdSession, env_config, estimator_config, train_config  # noqa: E402
 from pipelines.running.jobs import peak_rss_mb, reset_peak_rss  # noqa: E402
-from safenav.training import Session  # noqa: E402
 
 SESSIONS = {"single": ("pairwise", 1), "flat": ("flat", 5), "deepset": ("deepset", 5)}
 TARGET_RATIO = 2.0
@@ -39,7 +40,7 @@ TARGET_RATIO = 2.0
 
 def run(name: str, size: tuple[int, int, int]) -> dict[str, float]:
     design, humans = SESSIONS[name]
-    session = Session(100, env_config(humans), estimator_config(design, 5), train_config("aware", *size))
+    session = CrowdSession(100, env_config(humans), estimator_config(design, 5), train_config("aware", *size))
     parts = {"collect": 0.0, "resample": 0.0, "fit": 0.0}
     measured = reset_peak_rss()  # where it cannot be reset (no /proc/self/clear_refs), the peak is not recorded
     wall, cpu = time.perf_counter(), time.process_time()
