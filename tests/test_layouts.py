@@ -43,11 +43,19 @@ def test_square_crossing_geometry():
                 assert np.linalg.norm(points - r, axis=1).min() >= CROWD.robot_radius + CROWD.pedestrian_radius + 0.2
 
 
-def test_static_member_stands_on_its_walk():
-    mixed = EnvConfig(num_pedestrians=3, pedestrian=("labrvo", "static", "labrvo"), dt=0.2)
-    starts, goals = square_crossing(np.random.default_rng(3), mixed, (6.0, 0.0))
-    assert np.array_equal(starts[1], goals[1])
-    assert not np.array_equal(starts[0], goals[0])
+def test_static_members_stand_clear_of_every_start_and_goal():
+    mixed = EnvConfig(num_pedestrians=5, pedestrian=("labrvo", "static", "labrvo", "static", "static"), dt=0.2)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        goal = np.array([rng.uniform(4, 8), 0.0])
+        starts, goals = square_crossing(rng, mixed, tuple(goal))
+        assert np.array_equal(starts[[1, 3, 4]], goals[[1, 3, 4]])
+        assert not np.array_equal(starts[0], goals[0])
+        for j in (1, 3, 4):  # every other pedestrian's start and goal, and the robot's, keep their clearance
+            others = np.concatenate([np.delete(starts, j, axis=0), np.delete(goals, j, axis=0)])
+            assert np.linalg.norm(others - starts[j], axis=1).min() >= 2 * mixed.pedestrian_radius + CROWD_START_GAP
+            robot_gap = np.linalg.norm(np.stack([np.zeros(2), goal]) - starts[j], axis=1).min()
+            assert robot_gap >= mixed.robot_radius + mixed.pedestrian_radius + CROWD_START_GAP
 
 
 def test_layout_options_are_seeded_mixed_and_accepted_by_the_env():
@@ -120,11 +128,26 @@ def test_a_crowd_session_trains_on_both_layouts_and_repeats():
         obs, _ = env.reset(seed=first.env_seed + cycle * 8, options=options)
         starts = batch.obs[np.r_[True, batch.episode[1:] != batch.episode[:-1]]]
         assert np.array_equal(starts, obs)
+    squares = [layout_options(CROWD, 8, first.env_seed + cycle * 8)[1] for cycle in range(2)]
+    assert 0 < np.concatenate(squares).sum() < 16  # both layouts among the 16 training episodes
     assert crowd_episodes(EnvConfig(), 8, 0) is None
 
 
+@pytest.mark.parametrize("pedestrians", [2, 5])
+def test_as_many_episodes_as_pedestrians_are_read_per_episode(pedestrians):
+    # (episodes, N, 2) with episodes == N: the leading axis is still the episodes'
+    config = EnvConfig(num_pedestrians=pedestrians, pedestrian="labrvo", dt=0.2)
+    options, _ = layout_options(config, pedestrians, seed=4, square_share=0.5)
+    env = PedestrianAvoidanceVectorEnv(pedestrians, **config.to_kwargs())
+    env.reset(seed=0, options=options)
+    for i in range(pedestrians):
+        state = env.sim.true_state(i)
+        assert np.allclose(state["pedestrian_position"], options["pedestrian_position"][i])
+        assert np.isclose(state["robot_heading"], options["robot_heading"][i])
+
+
 def test_no_episode_starts_the_robot_on_a_static_pedestrian():
-    # the environment's own draw can stand a static member on the robot's start; a layout draws that episode again
+    # a static member's walk in the square crossing can pass over the robot's start; it never stands there
     statics = EnvConfig(num_pedestrians=5, pedestrian=("labrvo",) * 3 + ("static",) * 2, dt=0.2)
     options, _ = layout_options(statics, 300, seed=0)
     gaps = np.linalg.norm(options["pedestrian_position"] - options["robot_position"][:, None], axis=-1)

@@ -14,11 +14,10 @@ the circle crossing or in CrowdNav's **square crossing** carried into the enviro
 - a start is drawn again while it lies within the two radii plus 0.2 m of the robot's start or goal or of an
   earlier pedestrian's start, a goal likewise against the robot's goal and the earlier goals (CrowdNav's rule,
   with the robot's goal added: the environment's robot can meet a pedestrian standing there);
-- a static pedestrian stands at a uniform point of the walk it would have taken, as in the circle crossing.
-
-An episode whose robot would start on a pedestrian is drawn again whole. Only a static member can do that, and
-in practice only in the square crossing, whose walks can pass over the robot's start (the circle crossing's walk
-through the midpoint did not in 20 000 draws).
+- a static pedestrian stands at a uniform point of the walk it would have taken, as in the circle crossing; its
+  start, goal and point are drawn again until the point keeps the same clearance from the robot's start and
+  goal and from every earlier pedestrian's start and goal (it stands at both). No pedestrian then starts on
+  the robot, in either layout (the circle crossing's draw checks its static point the same way).
 
 The options fix every episode's robot and pedestrians, so the environment's own draw is overridden; the same
 ``(config, episodes, seed, square_share)`` gives the same episodes, whatever drives them.
@@ -70,35 +69,42 @@ def square_crossing(
     def point(side: float, u: np.ndarray) -> np.ndarray:
         return centre + lateral * (u[0] * width / 2 * side) + along * ((u[1] - 0.5) * width)
 
-    def draw(side: float, taken: list[tuple[np.ndarray, float]], what: str) -> np.ndarray:
-        for _ in range(_TRIES):
-            p = point(side, rng.random(2))
-            if all(math.hypot(*(p - q)) >= clearance + r for q, r in taken):
-                return p
-        raise ValueError(
+    def clear(p: np.ndarray, taken: list[tuple[np.ndarray, float]]) -> bool:
+        return all(math.hypot(*(p - q)) >= clearance + r for q, r in taken)
+
+    def too_crowded(what: str) -> ValueError:
+        return ValueError(
             f"could not place the {what} of {n} pedestrians of radius {radius:g} m in a square of width "
             f"{width:g} m in {_TRIES} draws each: use a larger crowd_radius or fewer pedestrians"
         )
+
+    def draw(side: float, taken: list[tuple[np.ndarray, float]], what: str) -> np.ndarray:
+        for _ in range(_TRIES):
+            p = point(side, rng.random(2))
+            if clear(p, taken):
+                return p
+        raise too_crowded(what)
 
     starts_taken = [(np.zeros(2), robot_radius), (goal, robot_radius)]
     goals_taken = [(goal, robot_radius)]
     starts, goals = np.empty((n, 2)), np.empty((n, 2))
     for j, name in enumerate(_names(config)):
         side = -1.0 if rng.random() > 0.5 else 1.0
-        start = draw(side, starts_taken, "starts")
-        end = draw(-side, goals_taken, "goals")
-        if name == "static":  # stands somewhere on the walk it would have taken
-            start = end = start + rng.random() * (end - start)
+        if name == "static":  # stands somewhere on the walk it would have taken, clear of every start and goal
+            for _ in range(_TRIES):
+                start, end = draw(side, starts_taken, "starts"), draw(-side, goals_taken, "goals")
+                start = end = start + rng.random() * (end - start)
+                if clear(start, starts_taken) and clear(start, goals_taken):
+                    break
+            else:
+                raise too_crowded("static members")
+        else:
+            start = draw(side, starts_taken, "starts")
+            end = draw(-side, goals_taken, "goals")
         starts[j], goals[j] = start, end
         starts_taken.append((start, radius))
         goals_taken.append((end, radius))
     return starts, goals
-
-
-def _starts_on_a_pedestrian(episode: dict, config: EnvConfig) -> bool:
-    """Whether the robot (at the origin) starts within the radii of a pedestrian of ``episode``."""
-    gaps = np.linalg.norm(np.asarray(episode["pedestrian_position"], dtype=np.float64).reshape(-1, 2), axis=1)
-    return bool(np.any(gaps <= config.robot_radius + config.pedestrian_radius))
 
 
 def layout_options(
@@ -119,18 +125,10 @@ def layout_options(
     squares = np.zeros(episodes, dtype=bool)
     for i in range(episodes):
         square = squares[i] = rng.random() < square_share
-        for _ in range(_TRIES):
-            episode = sample_episode(rng, config)
-            if square:
-                episode["pedestrian_position"], episode["pedestrian_goal"] = square_crossing(
-                    rng, config, episode["robot_goal"]
-                )
-            if not _starts_on_a_pedestrian(episode, config):
-                break
-        else:
-            raise ValueError(
-                f"every one of {_TRIES} draws started the robot on a pedestrian: the crowd {config.pedestrian!r} "
-                "leaves the robot no room at its start; use fewer static pedestrians or a larger crowd_radius"
+        episode = sample_episode(rng, config)
+        if square:
+            episode["pedestrian_position"], episode["pedestrian_goal"] = square_crossing(
+                rng, config, episode["robot_goal"]
             )
         for key in KEYS:
             drawn[key].append(np.asarray(episode[key], dtype=np.float64))
