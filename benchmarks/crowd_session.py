@@ -11,8 +11,8 @@ dt = 0.2 s, the horizon label, lambda_v from -500 to 200: :mod:`pipelines.crowd_
 
 Each is run ``--repeats`` times, interleaved so that machine noise hits all alike; the figures are medians of
 wall and CPU time (``time.process_time``), and the ratios of each crowd session's median to the single one's.
-The crowd sessions are the crowd study's (:class:`pipelines.crowd_common.CrowdSession`: circle and square
-crossings, their episodes drawn each cycle); the single one is the plain :class:`safenav.training.Session`. The
+Every session is the crowd study's :class:`pipelines.crowd_common.CrowdSession`: the crowd ones draw each
+cycle's circle and square crossings, the single one (one pedestrian) runs as :class:`safenav.training.Session`. The
 time of a session splits into its stages' (collect: the episodes' draw, the rollouts and decisions; fit:
 training) as the session runs them. ``peak_rss_mb`` is the process's peak resident memory during
 the session (its high-water mark reset before it starts, so the interpreter and torch count too). Writes results/benchmarks/crowd_session.json.

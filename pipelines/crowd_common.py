@@ -72,7 +72,17 @@ def crowd_episodes(config: EnvConfig, episodes: int, seed: int) -> dict[str, np.
 
 class CrowdSession(Session):
     """The observe-act-train session (:class:`~safenav.training.Session`) whose episodes are
-    :func:`crowd_episodes`: each cycle's from the seed that cycle's rollout runs with."""
+    :func:`crowd_episodes`: each cycle's from the seed that cycle's rollout runs with (so it takes no fixed
+    ``episode_options``)."""
+
+    def __init__(
+        self,
+        seed: int,
+        env_config: EnvConfig | None = None,
+        ensemble_config=None,
+        config: TrainConfig | None = None,
+    ) -> None:
+        super().__init__(seed, env_config, ensemble_config, config)
 
     def collect(self) -> EpisodeBatch:
         episodes = self.config.episodes_per_cycle

@@ -4,9 +4,10 @@
         [--cycles 40] [--episodes-per-cycle 256] [--train-steps 100] [--episodes 200] [--jobs 2]
         [--out results/diagnosis/crowd]
 
-Every design is an estimator over a crowd of ``--crowd`` pedestrians (half the episodes in the environment's
-crowd, CrowdNav's circle crossing around the robot's path, and half in CrowdNav's square crossing carried into
-the same geometry: :func:`pipelines.crowd_common.crowd_episodes`), trained by the paper's observe-act-train loop
+Every design is an estimator over a crowd of ``--crowd`` pedestrians, judged on crowd episodes half in the
+environment's crowd (CrowdNav's circle crossing around the robot's path) and half in CrowdNav's square crossing
+carried into the same geometry (:func:`pipelines.crowd_common.crowd_episodes`). The two designs trained in crowds
+(flat, deepset) train on such episodes too, by the paper's observe-act-train loop
 (:func:`~pipelines.crowd_common.train_crowd_session`) at the chosen settings (``conf/setting/chosen.yaml``:
 the lab's RVO pedestrian ``labrvo`` at dt = 0.2 s, the horizon label, lambda_v rising from -500 to 200) and the
 chosen size (``--cycles`` x ``--episodes-per-cycle`` x ``--train-steps``):

@@ -288,7 +288,10 @@ def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int
     ]
     goal_seeker = drive(aware, "goal_seeker", env, episodes, env_seed, None)
     rows.append({"seed": seed, "model": "goal_seeker", "test": "clean", "kind": "condition", **goal_seeker.metrics()})
-    square = layout_options(env, episodes, env_seed, SQUARE_SHARE)[1]  # which episodes crowd_episodes made square
+    # which episodes crowd_episodes made square crossings, for each test's crowd (a static member draws more)
+    square = {test: layout_options(env, episodes, env_seed, SQUARE_SHARE)[1] for test in CONDITIONS}
+    for shift, names in SHIFTS.items():
+        square[shift] = layout_options(dataclasses.replace(env, pedestrian=names), episodes, env_seed, SQUARE_SHARE)[1]
     return {
         "seed": seed,
         "rows": rows,
@@ -456,7 +459,8 @@ def mean_sd(values) -> str:
 
 
 def table1_markdown(rows, detection, collisions, squares, provenance_text: str, seeds: int, episodes: int) -> str:
-    """Table 1 in crowds; ``collisions`` and ``squares`` (which episodes are square crossings) are per seed."""
+    """Table 1 in crowds; ``collisions`` and ``squares`` (test -> which episodes are square crossings) are per
+    seed."""
     from scipy.stats import binomtest
 
     lines = [
@@ -503,15 +507,14 @@ def table1_markdown(rows, detection, collisions, squares, provenance_text: str, 
         "| condition | layout | episodes | collision aware | collision unaware |",
         "|---|---|---|---|---|",
     ]
-    square = np.concatenate(squares)
     for test in [*CONDITIONS, *SHIFTS]:
         a = np.concatenate([c["aware", test] for c in collisions])
         u = np.concatenate([c["unaware", test] for c in collisions])
+        square = np.concatenate([sq[test] for sq in squares])
         for layout, chosen in (("circle", ~square), ("square", square)):
             label = test if test in CONDITIONS else f"shift: {test}"
-            lines.append(
-                f"| {label} | {layout} | {int(chosen.sum())} | {a[chosen].mean():.3f} | {u[chosen].mean():.3f} |"
-            )
+            rates = f"{a[chosen].mean():.3f} | {u[chosen].mean():.3f}" if chosen.any() else "n/a | n/a"
+            lines.append(f"| {label} | {layout} | {int(chosen.sum())} | {rates} |")
     lines.append("")
     return "\n".join(lines)
 

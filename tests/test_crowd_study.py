@@ -146,6 +146,16 @@ def test_the_smoke_study_writes_its_tables_figures_and_provenance(tmp_path, monk
     entry = data["studies"]["crowd_study"]
     assert entry["kinds"] == {"crowd_study": crowd_study.code_hash()} and entry["computed"] == 4
     assert prov.folder_status(out, "crowd", ["crowd_study"], {}).current
+    # the collisions by layout count each test's own square crossings (a static member draws more numbers)
+    from pipelines.crowd_common import SQUARE_SHARE, env_config
+    from safenav.env.layouts import layout_options
+
+    episodes = data["sizes"]["crowd_study"]["episodes"]
+    table = (out / "table1.md").read_text()
+    for test, crowd in (("clean", env_config(5)), ("shift: static", None)):
+        config = crowd or dataclasses.replace(env_config(5), pedestrian=crowd_study.SHIFTS["static"])
+        squares = sum(int(layout_options(config, episodes, 20_000 + s, SQUARE_SHARE)[1].sum()) for s in (0, 1))
+        assert f"| {test} | square | {squares} |" in table, test
     from mlflow.tracking import MlflowClient
 
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path / 'mlflow.db'}")
