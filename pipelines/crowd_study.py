@@ -61,7 +61,6 @@ from pipelines.crowd_common import (
     GoalSeeker,
     corrupt_nearest,
     crowd_fixed_state,
-    crowd_rollout,
     env_config,
     estimator_config,
     seeded_agent,
@@ -80,7 +79,7 @@ from safenav.env.crowdnav import get_scenario, run_cases
 from safenav.env.layouts import layout_options
 from safenav.env.novelty import NOVEL_CONDITIONS, ObservationCorruption
 from safenav.env.sim import obs_dim
-from safenav.training import EpisodeBatch
+from safenav.training import EpisodeBatch, rollout
 
 EXPERIMENT = "crowd_study"
 #: The first tuning seed (pipelines.crowd_designs): held-out seeds stay below it.
@@ -234,31 +233,39 @@ class NearestCorrupted:
         self.agent.record(self._seen, actions, rows)
 
 
-def drive(estimator, model: str, env, episodes: int, seed: int, condition: str | None) -> EpisodeBatch:
+def drive(estimator, model: str, env, options: dict, episodes: int, seed: int, condition: str | None) -> EpisodeBatch:
+    """One model over ``episodes`` crowd episodes, the reset ``options`` of :func:`~safenav.env.layouts.layout_options`
+    (the same for every model that meets them)."""
     weights = CostWeights(LAMBDA_END if model == "aware" else 0.0)
     agent = seeded_agent(estimator, weights, episodes, seed, env.robot_speed, env.dt)
-    if model == "goal_seeker":
-        return crowd_rollout(GoalSeeker(agent), env, episodes, seed)
     corruption, scope = CONDITIONS[condition or "clean"]
-    if scope == "nearest":
-        return crowd_rollout(NearestCorrupted(agent, corruption, seed), env, episodes, seed)
-    return crowd_rollout(agent, env, episodes, seed, corruption)
+    if model == "goal_seeker":
+        driver, corruption = GoalSeeker(agent), None
+    elif scope == "nearest":
+        driver, corruption = NearestCorrupted(agent, corruption, seed), None
+    else:
+        driver = agent
+    return rollout(driver, env, episodes, seed=seed, corruption=corruption, options=options)
 
 
 def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int) -> dict[str, Any]:
     """Every condition, shift and CrowdNav scenario for one seed's two models."""
     torch.set_num_threads(1)
     env, env_seed = env_config(CROWD), 20_000 + seed
+    # Each crowd's episodes (crowd_episodes' draw: reset options, and which are square crossings), drawn once for
+    # every model and condition that meets them; a shift's crowd draws its own (a static member draws more).
+    crowds = {"clean": env, **{shift: dataclasses.replace(env, pedestrian=names) for shift, names in SHIFTS.items()}}
+    drawn = {name: layout_options(crowd, episodes, env_seed, SQUARE_SHARE) for name, crowd in crowds.items()}
     rows, collisions, crowdnav, batches = [], {}, [], {}
     for model in MODELS:
         estimator = estimator_for(entries[model])
         for condition in CONDITIONS:
-            batch = drive(estimator, model, env, episodes, env_seed, condition)
+            batch = drive(estimator, model, env, drawn["clean"][0], episodes, env_seed, condition)
             batches[model, condition] = batch
             rows.append({"seed": seed, "model": model, "test": condition, "kind": "condition", **batch.metrics()})
             collisions[model, condition] = batch.collision.copy()
-        for shift, names in SHIFTS.items():
-            batch = drive(estimator, model, dataclasses.replace(env, pedestrian=names), episodes, env_seed, None)
+        for shift in SHIFTS:
+            batch = drive(estimator, model, crowds[shift], drawn[shift][0], episodes, env_seed, None)
             rows.append({"seed": seed, "model": model, "test": shift, "kind": "shift", **batch.metrics()})
             collisions[model, shift] = batch.collision.copy()
         for humans in CROWDNAV_SIZES:
@@ -286,12 +293,9 @@ def evaluate_seed(seed: int, entries: dict[str, dict], episodes: int, cases: int
         {"seed": seed, "test": c, "auroc": r.auroc, "ratio": r.ratio, "clean_sum_var": float(r.clean.mean())}
         for c, r in found.items()
     ]
-    goal_seeker = drive(aware, "goal_seeker", env, episodes, env_seed, None)
+    goal_seeker = drive(aware, "goal_seeker", env, drawn["clean"][0], episodes, env_seed, None)
     rows.append({"seed": seed, "model": "goal_seeker", "test": "clean", "kind": "condition", **goal_seeker.metrics()})
-    # which episodes crowd_episodes made square crossings, for each test's crowd (a static member draws more)
-    square = {test: layout_options(env, episodes, env_seed, SQUARE_SHARE)[1] for test in CONDITIONS}
-    for shift, names in SHIFTS.items():
-        square[shift] = layout_options(dataclasses.replace(env, pedestrian=names), episodes, env_seed, SQUARE_SHARE)[1]
+    square = {test: drawn[test if test in SHIFTS else "clean"][1] for test in [*CONDITIONS, *SHIFTS]}
     return {
         "seed": seed,
         "rows": rows,
